@@ -1,0 +1,81 @@
+"""The library's exceptions: every failure a user can cause is one of these.
+
+All derive from :class:`NGIKError`, so ``except ngik_jax.NGIKError`` catches
+everything the library raises on purpose. Each subclass also derives from the
+closest built-in exception (``ValueError``, ``KeyError``...), so code written
+against the built-ins keeps working.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+__all__ = [
+    "NGIKError",
+    "ModelError",
+    "UnknownNameError",
+    "ShapeError",
+    "InvalidParameterError",
+    "RoadmapFileError",
+    "ModelMismatchError",
+    "PlanningError",
+    "unknown_name",
+]
+
+
+class NGIKError(Exception):
+    """Base class of every error raised by ngik_jax and roadmap."""
+
+
+class ModelError(NGIKError, ValueError):
+    """A robot model (MJCF/URDF file or string) is malformed or unsupported."""
+
+
+class UnknownNameError(NGIKError, KeyError):
+    """A body, site, geom, joint, motor or term name does not exist."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable.
+        return str(self.args[0]) if self.args else ""
+
+
+class ShapeError(NGIKError, ValueError):
+    """An array has the wrong shape."""
+
+
+class InvalidParameterError(NGIKError, ValueError):
+    """A parameter is out of range: NaN, infinite, negative where it must not be..."""
+
+
+class RoadmapFileError(NGIKError, OSError):
+    """A roadmap or checkpoint file is truncated, corrupt, foreign or of another schema."""
+
+
+class ModelMismatchError(NGIKError, ValueError):
+    """A roadmap was built for another robot model than the one it is used with."""
+
+
+class PlanningError(NGIKError, RuntimeError):
+    """A planning query cannot be answered (empty map, unreachable goal...)."""
+
+
+def unknown_name(kind: str, name: str, valid: Iterable[str]) -> UnknownNameError:
+    """Build an :class:`UnknownNameError` that lists the closest valid names.
+
+    Args:
+      kind: what was looked up, e.g. ``"body or site"``.
+      name: the name the user gave.
+      valid: every valid name.
+
+    Returns:
+      The exception, to be raised by the caller.
+    """
+    valid = sorted(set(valid))
+    close = difflib.get_close_matches(str(name), valid, n=5, cutoff=0.5)
+    if close:
+        hint = "did you mean " + ", ".join(repr(c) for c in close) + "?"
+    else:
+        shown = ", ".join(repr(v) for v in valid[:12])
+        more = f" (and {len(valid) - 12} more)" if len(valid) > 12 else ""
+        hint = f"valid names: {shown}{more}"
+    return UnknownNameError(f"unknown {kind} {name!r}; {hint}")
