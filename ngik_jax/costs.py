@@ -1,0 +1,542 @@
+"""Cost terms (the paper's Table I) and their weighted composition.
+
+A cost term is a pure function ``fn(poses, q, world, params) -> scalar >= 0``
+of one kinematics pass (:class:`~ngik_jax.Poses`), the motor posture ``q``, the
+:class:`~ngik_jax.World`, and the term's own parameters (a pytree of arrays:
+targets, masks, distances). The constructors below resolve names on the host,
+validate everything, and return a :class:`Term`; :func:`compose` sums named
+terms with weights passed as data, so weights and targets change without
+recompiling. A user's own term is any JAX function with the same signature,
+wrapped with :func:`term`.
+
+Conventions (documented departures from the paper's printed formulas):
+
+* orientation and pointing: ``(1 - u . v) / 2`` -- zero when aligned, one when
+  opposite (the paper prints ``(u^T R v + 1) / 2``, which is zero when
+  anti-aligned);
+* repel: ``max(0, d - |v1 - v2|) / d`` -- zero beyond ``d``, rising to one at
+  contact (the paper prints ``min(0, ...)``, which is never positive);
+* position: squared distance in m^2 outside the target volume (a point, a
+  box or a sphere), with optional masking of world axes;
+* home posture: weighted mean of squared motor offsets (rad^2);
+* collision: number of penetrating declared pairs (hard), plus an optional
+  penetration-depth part.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax import _frames as fr
+from ngik_jax.errors import InvalidParameterError, ShapeError, unknown_name
+
+__all__ = [
+    "Term",
+    "Cost",
+    "CostValue",
+    "term",
+    "compose",
+    "home_posture",
+    "collision",
+    "position",
+    "orientation",
+    "pointing",
+    "repel",
+]
+
+TermFn = Callable[[Any, jax.Array, Any, Any], jax.Array]
+
+
+@dataclass(frozen=True)
+class Term:
+    """One cost term: a pure function plus its parameters and default weight.
+
+    Attributes:
+      fn: ``fn(poses, q, world, params) -> ()`` non-negative cost.
+      params: pytree of arrays passed to ``fn`` (data: vmappable, no recompile).
+      weight: default weight in the composed cost.
+      hard: a pass/fail constraint: a posture is feasible only where this term is 0.
+      needs_contacts: the term reads ``poses.contact_dist``.
+      spec: JSON-able description (kind and arguments), stored with roadmaps.
+    """
+
+    fn: TermFn
+    params: Any = None
+    weight: float = 1.0
+    hard: bool = False
+    needs_contacts: bool = False
+    spec: dict = field(default_factory=dict)
+
+
+class CostValue(NamedTuple):
+    """A composed cost evaluated at one posture.
+
+    Attributes:
+      total: () the weighted sum.
+      terms: dict name -> () weighted contribution (they sum to ``total``).
+      raw: dict name -> () unweighted term value.
+      feasible: () bool, every hard term is zero.
+    """
+
+    total: jax.Array
+    terms: dict
+    raw: dict
+    feasible: jax.Array
+
+
+def _weight(value: Any, name: str) -> float:
+    try:
+        w = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"weight of term {name!r} must be a number, got {value!r}") from None
+    if math.isnan(w):
+        raise InvalidParameterError(f"weight of term {name!r} is NaN")
+    if w < 0 or math.isinf(w):
+        raise InvalidParameterError(f"weight of term {name!r} must be finite and >= 0, got {w}")
+    return w
+
+
+def term(
+    fn: TermFn,
+    params: Any = None,
+    *,
+    weight: float = 1.0,
+    hard: bool = False,
+    needs_contacts: bool = False,
+    spec: dict | None = None,
+) -> Term:
+    """Wrap a user's function as a cost term.
+
+    Args:
+      fn: ``fn(poses, q, world, params) -> scalar``; must be a JAX function
+        returning a non-negative value (it can be non-smooth or discrete).
+      params: pytree of arrays handed to ``fn``.
+      weight: default weight; hard: a pass/fail constraint; needs_contacts:
+        ``fn`` reads contact distances.
+      spec: JSON-able description.
+
+    Example:
+      >>> import jax.numpy as jnp, ngik_jax as nj
+      >>> lift = nj.costs.term(lambda poses, q, world, p: jnp.abs(q[0] - p), 0.3)
+      >>> cost = nj.costs.compose(lift=lift)
+      >>> float(cost.evaluate(None, jnp.zeros(3), None).total)  # doctest: +ELLIPSIS
+      0.3...
+    """
+    if not callable(fn):
+        raise InvalidParameterError(f"a cost term needs a callable, got {type(fn).__name__}")
+    return Term(fn, params, _weight(weight, getattr(fn, "__name__", "term")), bool(hard), bool(needs_contacts),
+                spec or {"kind": "custom", "fn": getattr(fn, "__qualname__", repr(fn))})
+
+
+class Cost:
+    """A weighted sum of named cost terms, see :func:`compose`."""
+
+    def __init__(self, terms: Mapping[str, Term]):
+        if not terms:
+            raise InvalidParameterError("a cost needs at least one term")
+        for name, t in terms.items():
+            if not isinstance(name, str) or not name:
+                raise InvalidParameterError(f"term names must be non-empty strings, got {name!r}")
+            if not isinstance(t, Term):
+                raise InvalidParameterError(
+                    f"term {name!r} must be a ngik_jax.costs.Term (wrap functions with costs.term), got {type(t).__name__}"
+                )
+        self._terms = dict(terms)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Term names, in order."""
+        return tuple(self._terms)
+
+    @property
+    def terms(self) -> dict[str, Term]:
+        return dict(self._terms)
+
+    @property
+    def hard_names(self) -> tuple[str, ...]:
+        """Names of the hard (pass/fail) terms."""
+        return tuple(n for n, t in self._terms.items() if t.hard)
+
+    @property
+    def needs_contacts(self) -> bool:
+        return any(t.needs_contacts for t in self._terms.values())
+
+    @property
+    def params(self) -> dict:
+        """Default parameters: dict term name -> params pytree."""
+        return {n: t.params for n, t in self._terms.items()}
+
+    @property
+    def weights(self) -> dict:
+        """Default weights: dict term name -> float32 scalar array."""
+        return {n: jnp.float32(t.weight) for n, t in self._terms.items()}
+
+    def with_weights(self, weights: Mapping[str, float] | None = None, **kw: float) -> dict:
+        """Validated weights (defaults updated with the given ones), as data for :meth:`evaluate`.
+
+        Raises:
+          UnknownNameError: a name that is not a term of this cost.
+          InvalidParameterError: a NaN, infinite or negative weight.
+        """
+        new = dict(weights or {}, **kw)
+        out = self.weights
+        for name, w in new.items():
+            if name not in self._terms:
+                raise unknown_name("cost term", name, self.names)
+            out[name] = jnp.float32(_weight(w, name))
+        return out
+
+    def with_params(self, params: Mapping[str, Any] | None = None, **kw: Any) -> dict:
+        """Parameters with some terms' pytrees replaced (same structure and shapes).
+
+        Raises:
+          UnknownNameError: not a term of this cost; ShapeError: another structure or shape.
+        """
+        new = dict(params or {}, **kw)
+        out = self.params
+        for name, p in new.items():
+            if name not in self._terms:
+                raise unknown_name("cost term", name, self.names)
+            ref = jax.tree_util.tree_structure(out[name])
+            if jax.tree_util.tree_structure(p) != ref:
+                raise ShapeError(f"parameters of term {name!r} must have structure {ref}")
+            for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(out[name])):
+                if np.shape(a) != np.shape(b):
+                    raise ShapeError(f"parameter of term {name!r} must have shape {np.shape(b)}, got {np.shape(a)}")
+                if not np.all(np.isfinite(np.asarray(a, dtype=np.float64))):
+                    raise InvalidParameterError(f"parameter of term {name!r} contains NaN or inf")
+            out[name] = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, jnp.asarray(b).dtype), p, out[name])
+        return out
+
+    def evaluate(self, poses, q, world, params: Mapping | None = None, weights: Mapping | None = None) -> CostValue:
+        """Evaluate at one posture (a JAX function; jit and vmap it).
+
+        Args:
+          poses: the :class:`~ngik_jax.Poses` of ``q``.
+          q: (n_motors,) the posture.
+          world: the :class:`~ngik_jax.World`.
+          params: dict name -> params (default :attr:`params`).
+          weights: dict name -> weight (default :attr:`weights`).
+
+        Returns:
+          A :class:`CostValue`.
+        """
+        params = self.params if params is None else params
+        weights = self.weights if weights is None else weights
+        raw, contrib = {}, {}
+        for name, t in self._terms.items():
+            raw[name] = jnp.asarray(t.fn(poses, q, world, params[name]), jnp.float32)
+            contrib[name] = weights[name] * raw[name]
+        total = sum(contrib.values())
+        hard = [raw[n] <= 0.0 for n in self.hard_names]
+        feasible = jnp.all(jnp.stack(hard)) if hard else jnp.bool_(True)
+        return CostValue(total, contrib, raw, feasible)
+
+    __call__ = evaluate
+
+    def describe(self) -> dict:
+        """JSON-able description (kinds, arguments, weights), stored with roadmaps."""
+        return {n: dict(t.spec, weight=t.weight, hard=t.hard) for n, t in self._terms.items()}
+
+    def __add__(self, other: Cost) -> Cost:
+        clash = set(self.names) & set(other.names)
+        if clash:
+            raise InvalidParameterError(f"both costs have terms named {sorted(clash)}")
+        return Cost({**self._terms, **other._terms})
+
+    def __repr__(self) -> str:
+        body = ", ".join(f"{n}{'!' if t.hard else ''}*{t.weight:g}" for n, t in self._terms.items())
+        return f"Cost({body})"
+
+
+def compose(terms: Mapping[str, Term] | None = None, /, *, weights: Mapping[str, float] | None = None, **named: Term) -> Cost:
+    """Combine named terms into one weighted cost.
+
+    Args:
+      terms: dict name -> :class:`Term` (or pass them as keyword arguments).
+      weights: optional dict name -> weight overriding the terms' defaults.
+
+    Returns:
+      A :class:`Cost`; ``cost.evaluate(poses, q, world)`` gives the total and
+      the per-term values.
+
+    Example:
+      >>> import jax.numpy as jnp, ngik_jax as nj
+      >>> a = nj.costs.term(lambda poses, q, w, p: jnp.sum(q ** 2))
+      >>> b = nj.costs.term(lambda poses, q, w, p: (q[0] > 0.5).astype(float), hard=True)
+      >>> cost = nj.costs.compose(smooth=a, gate=b, weights={"gate": 10.0})
+      >>> v = cost.evaluate(None, jnp.array([1.0, 0.0]), None)
+      >>> float(v.total), float(v.terms["gate"]), bool(v.feasible)
+      (11.0, 10.0, False)
+    """
+    all_terms = dict(terms or {})
+    for name, t in named.items():
+        if name in all_terms:
+            raise InvalidParameterError(f"term {name!r} given twice")
+        all_terms[name] = t
+    for name, t in list(all_terms.items()):
+        if callable(t) and not isinstance(t, Term):
+            all_terms[name] = term(t)
+    cost = Cost(all_terms)
+    if weights:
+        for name, w in weights.items():
+            if name not in all_terms:
+                raise unknown_name("cost term", name, all_terms)
+            all_terms[name] = replace(all_terms[name], weight=_weight(w, name))
+        cost = Cost(all_terms)
+    return cost
+
+
+# ----------------------------------------------------------------- geometry
+def _unit(v):
+    return v / jnp.sqrt(jnp.sum(v * v) + 1e-12)
+
+
+def _axis(poses, frame: int, axis):
+    return poses.frame_rot[frame] @ axis
+
+
+def _align(u, v):
+    """(1 - u.v)/2 for unit vectors: 0 aligned, 1 opposite."""
+    return jnp.clip((1.0 - jnp.dot(u, v)) * 0.5, 0.0, 1.0)
+
+
+# ----------------------------------------------------------------- Table I
+def home_posture(robot, *, home: Any = None, weights: Any = None, weight: float = 1.0) -> Term:
+    """Weighted distance to a home posture.
+
+    ``sum_i w_i (q_i - home_i)^2 / sum_i w_i`` (rad^2), so the torso can be
+    penalised more than the arms.
+
+    Args:
+      robot: the robot.
+      home: (n_motors,) home posture; default ``robot.home``.
+      weights: (n_motors,) per-motor weights >= 0; default ``robot.home_weights``.
+      weight: the term's weight.
+    """
+    n = robot.n_motors
+    h = fr.vector(robot.home if home is None else home, "home posture", n)
+    w = np.asarray(robot.home_weights if weights is None else weights, dtype=np.float64)
+    if w.shape != (n,):
+        raise ShapeError(f"home-posture weights must have shape ({n},), got {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise InvalidParameterError("home-posture weights must be finite, >= 0 and not all zero")
+
+    def fn(poses, q, world, p):
+        return jnp.sum(p["w"] * (q - p["home"]) ** 2) / jnp.sum(p["w"])
+
+    return Term(fn, {"home": h, "w": jnp.asarray(w, jnp.float32)}, _weight(weight, "home_posture"),
+                spec={"kind": "home_posture"})
+
+
+def _pair_mask(robot, ignore: Sequence[str]) -> np.ndarray:
+    """1 for declared pairs that involve none of the ignored geoms/bodies."""
+    m = robot.mj_model
+    bad_geoms: set[int] = set()
+    body_names = {m.body(i).name: i for i in range(m.nbody)}
+    geom_names = {m.geom(i).name: i for i in range(m.ngeom) if m.geom(i).name}
+    for name in ignore:
+        if name in geom_names:
+            bad_geoms.add(geom_names[name])
+        elif name in body_names:
+            root = body_names[name]
+            for g in range(m.ngeom):
+                b = int(m.geom_bodyid[g])
+                while b != 0 and b != root:
+                    b = int(m.body_parentid[b])
+                if b == root:
+                    bad_geoms.add(g)
+        else:
+            raise unknown_name("geom or body", name, list(body_names) + list(geom_names))
+    keep = [not (int(a) in bad_geoms or int(b) in bad_geoms) for a, b in zip(robot.pairs.geom1, robot.pairs.geom2)]
+    return np.asarray(keep, dtype=np.float32)
+
+
+def collision(robot, *, depth_weight: float = 0.0, margin: float = 0.0, ignore: Sequence[str] = (),
+              weight: float = 1.0) -> Term:
+    """Number of penetrating contact pairs: a hard, discrete term.
+
+    ``#{pairs: dist < margin} + depth_weight * sum(max(0, margin - dist))``
+    over the declared pairs.
+
+    Args:
+      robot: the robot.
+      depth_weight: weight of the summed penetration depth (1/m), >= 0.
+      margin: safety margin (m), >= 0: pairs closer than this count as contacts.
+      ignore: names of geoms or bodies (with their subtrees) whose pairs are
+        left out, e.g. ``("box",)`` while holding the box.
+      weight: the term's weight.
+    """
+    if robot.npair == 0:
+        raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs")
+    mask = _pair_mask(robot, ignore)
+    params = {
+        "mask": jnp.asarray(mask),
+        "margin": jnp.float32(fr.nonnegative(margin, "collision margin")),
+        "depth_weight": jnp.float32(fr.nonnegative(depth_weight, "collision depth_weight")),
+    }
+
+    def fn(poses, q, world, p):
+        d = poses.contact_dist
+        count = jnp.sum(p["mask"] * (d < p["margin"]))
+        depth = jnp.sum(p["mask"] * jnp.maximum(p["margin"] - d, 0.0))
+        return count + p["depth_weight"] * depth
+
+    return Term(fn, params, _weight(weight, "collision"), hard=True, needs_contacts=True,
+                spec={"kind": "collision", "ignore": list(ignore), "margin": float(margin), "depth_weight": float(depth_weight)})
+
+
+def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: str = "point", size: Any = 0.0,
+             weight: float = 1.0) -> Term:
+    """A body part to a point, a box or a sphere (zero cost inside), or to another body part.
+
+    Cost: ``|mask * e|^2`` (m^2) where ``e`` is the offset from the frame to the
+    target volume (zero inside it). Masking world axes attracts to a plane
+    (one axis) or a line (two axes).
+
+    Args:
+      robot: the robot.
+      frame: the site or body to move.
+      target: a fixed point (3,) in meters or the name of another frame.
+      mask: (3,) 0/1 selection of world axes.
+      shape: ``"point"``, ``"box"`` (half sizes ``size`` (3,), world-aligned) or
+        ``"sphere"`` (radius ``size``).
+      size: see ``shape``.
+      weight: the term's weight.
+    """
+    f = robot.frame(frame)
+    tgt = fr.point(robot, target, "position target")
+    m = fr.mask3(mask, "position mask")
+    if shape == "point":
+        half = jnp.zeros(3, jnp.float32)
+    elif shape == "box":
+        half = fr.vector(size, "box half sizes")
+        if np.any(np.asarray(half) < 0):
+            raise InvalidParameterError("box half sizes must be >= 0")
+    elif shape == "sphere":
+        half = jnp.full(3, fr.nonnegative(size, "sphere radius"), jnp.float32)
+    else:
+        raise InvalidParameterError(f"position shape must be 'point', 'box' or 'sphere', got {shape!r}")
+    sphere = shape == "sphere"
+
+    def fn(poses, q, world, p):
+        e = poses.frame_pos[f] - fr.get_point(tgt, poses, p["target"])
+        if sphere:
+            r = jnp.sqrt(jnp.sum(e * e) + 1e-12)
+            e = e * jnp.maximum(0.0, 1.0 - p["half"][0] / r)
+        else:
+            e = e - jnp.clip(e, -p["half"], p["half"])
+        return jnp.sum(p["mask"] * e * e)
+
+    params = {"target": tgt.value if tgt.value is not None else jnp.zeros(3, jnp.float32), "mask": m, "half": half}
+    return Term(fn, params, _weight(weight, "position"),
+                spec={"kind": "position", "frame": frame, "target": tgt.label, "shape": shape,
+                      "mask": np.asarray(m).tolist(), "size": np.asarray(size, float).tolist()})
+
+
+def orientation(robot, frame: str, *, axis: Any = (0, 0, 1), target: Any = (0, 0, 1), target_axis: Any = (0, 0, 1),
+                weight: float = 1.0) -> Term:
+    """A body axis toward a fixed direction, or toward another body's axis.
+
+    Cost ``(1 - u . v) / 2``: 0 aligned, 1 opposite.
+
+    Args:
+      robot: the robot.
+      frame: the site or body whose axis is steered.
+      axis: (3,) the axis in the frame's local coordinates.
+      target: a fixed world direction (3,) or the name of another frame.
+      target_axis: (3,) that frame's local axis, when ``target`` is a frame.
+      weight: the term's weight.
+    """
+    f = robot.frame(frame)
+    ax = fr.vector(axis, "orientation axis", unit=True)
+    if isinstance(target, str):
+        other, direction = robot.frame(target), jnp.zeros(3, jnp.float32)
+        tax = fr.vector(target_axis, "orientation target_axis", unit=True)
+    else:
+        other, direction, tax = None, fr.vector(target, "orientation target", unit=True), jnp.zeros(3, jnp.float32)
+
+    def fn(poses, q, world, p):
+        u = _axis(poses, f, p["axis"])
+        v = _axis(poses, other, p["target_axis"]) if other is not None else p["direction"]
+        return _align(u, v)
+
+    return Term(fn, {"axis": ax, "direction": direction, "target_axis": tax}, _weight(weight, "orientation"),
+                spec={"kind": "orientation", "frame": frame, "axis": np.asarray(ax).tolist(),
+                      "target": target if isinstance(target, str) else np.asarray(direction).tolist()})
+
+
+def pointing(robot, frame: str, target: Any, *, axis: Any = (0, 0, 1), distance: float | None = None,
+             distance_weight: float = 100.0, weight: float = 1.0) -> Term:
+    """A body axis pointing at a point or another body part, optionally at a distance.
+
+    Cost ``(1 - u . w) / 2`` with ``w`` the unit vector from the frame to the
+    target, plus ``distance_weight * (|target - frame| - distance)^2`` when
+    ``distance`` is given (m^2). A target at the frame itself gives ``w = 0``
+    and the cost 1/2 (no NaN).
+
+    Args:
+      robot: the robot.
+      frame: the pointing site or body (e.g. ``"gaze"``).
+      target: a fixed point (3,) or another frame's name.
+      axis: (3,) pointing axis in the frame's local coordinates.
+      distance: hold this distance (m) to the target, or None.
+      distance_weight: weight of the distance part.
+      weight: the term's weight.
+    """
+    f = robot.frame(frame)
+    tgt = fr.point(robot, target, "pointing target")
+    ax = fr.vector(axis, "pointing axis", unit=True)
+    use_dist = distance is not None
+    dist = fr.nonnegative(distance, "pointing distance") if use_dist else 0.0
+    dw = fr.nonnegative(distance_weight, "pointing distance_weight")
+
+    def fn(poses, q, world, p):
+        w = fr.get_point(tgt, poses, p["target"]) - poses.frame_pos[f]
+        n = jnp.sqrt(jnp.sum(w * w) + 1e-12)
+        c = _align(_axis(poses, f, p["axis"]), w / n)
+        if use_dist:
+            c = c + p["distance_weight"] * (n - p["distance"]) ** 2
+        return c
+
+    params = {"target": tgt.value if tgt.value is not None else jnp.zeros(3, jnp.float32), "axis": ax,
+              "distance": jnp.float32(dist), "distance_weight": jnp.float32(dw)}
+    return Term(fn, params, _weight(weight, "pointing"),
+                spec={"kind": "pointing", "frame": frame, "target": tgt.label, "axis": np.asarray(ax).tolist(),
+                      "distance": distance})
+
+
+def repel(robot, a: str, b: Any, *, min_distance: float, mask: Any = (1, 1, 1), weight: float = 1.0) -> Term:
+    """Two body parts kept apart: ``max(0, d - |mask * (p_a - p_b)|) / d``.
+
+    Zero beyond ``d = min_distance``, rising linearly to 1 at contact.
+
+    Args:
+      robot: the robot.
+      a: a frame name.
+      b: another frame name or a fixed point (3,).
+      min_distance: ``d`` (m), > 0.
+      mask: (3,) 0/1 world axes the distance is measured along.
+      weight: the term's weight.
+    """
+    fa = robot.frame(a)
+    pb = fr.point(robot, b, "repel point")
+    d = fr.positive(min_distance, "repel min_distance")
+    m = fr.mask3(mask, "repel mask")
+
+    def fn(poses, q, world, p):
+        v = p["mask"] * (poses.frame_pos[fa] - fr.get_point(pb, poses, p["point"]))
+        n = jnp.sqrt(jnp.sum(v * v) + 1e-12)
+        return jnp.maximum(0.0, p["d"] - n) / p["d"]
+
+    params = {"point": pb.value if pb.value is not None else jnp.zeros(3, jnp.float32), "d": jnp.float32(d), "mask": m}
+    return Term(fn, params, _weight(weight, "repel"),
+                spec={"kind": "repel", "a": a, "b": pb.label, "min_distance": d, "mask": np.asarray(m).tolist()})
+

@@ -1,0 +1,169 @@
+"""Forward kinematics and contacts of one posture, through MJX.
+
+:func:`forward` is written for ONE posture; batch it with ``jax.vmap`` over a
+population and again over independent problems, under ``jax.jit``::
+
+    fk = jax.jit(jax.vmap(lambda q: forward(robot, q, world)))
+
+Every cost term and task function reads the :class:`Poses` of one kinematics
+pass; none reruns the kinematics.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax.contacts import build_pair_table, pair_distances
+from ngik_jax.world import World, default_world
+
+__all__ = ["Poses", "forward", "make_forward"]
+
+
+class Poses(NamedTuple):
+    """Everything one kinematics pass yields, for one posture.
+
+    Attributes:
+      frame_pos: (n_frames, 3) positions of all sites then all bodies (m).
+      frame_rot: (n_frames, 3, 3) rotation matrices (columns: the frame's axes
+        in world coordinates).
+      geom_pos: (ngeom, 3), geom_rot: (ngeom, 3, 3) geom poses.
+      qpos: (nq,) joint positions after the coupling.
+      contact_dist: (npair,) signed distances of the declared contact pairs
+        (m, negative when penetrating), clipped at 1 m; zeros when the pass ran
+        without contacts.
+      n_penetrating: () number of penetrating pairs (distance < 0).
+    """
+
+    frame_pos: jax.Array
+    frame_rot: jax.Array
+    geom_pos: jax.Array
+    geom_rot: jax.Array
+    qpos: jax.Array
+    contact_dist: jax.Array
+    n_penetrating: jax.Array
+
+    def pos(self, frame: int) -> jax.Array:
+        """Position (3,) of frame index ``frame`` (see :meth:`Robot.frame`)."""
+        return self.frame_pos[frame]
+
+    def rot(self, frame: int) -> jax.Array:
+        """Rotation matrix (3, 3) of frame index ``frame``."""
+        return self.frame_rot[frame]
+
+
+def _state(robot) -> dict:
+    """Per-robot device constants, built once and cached on the robot."""
+    cached = getattr(robot, "_device_cache", None)
+    if cached is None:
+        from mujoco import mjx
+
+        # built once, outside any trace, even when first called under jit
+        with jax.ensure_compile_time_eval():
+            mx = robot.mjx_model
+            d0 = mjx.make_data(mx)
+        cached = dict(
+            mx=mx,
+            d0=d0,
+            A=np.asarray(robot.coupling.A, np.float32),
+            b=np.asarray(robot.coupling.b, np.float32),
+            table=build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
+            if robot.contacts == "primitive" and robot.npair
+            else None,
+            mjx_pair_of_contact=_mjx_contact_map(robot, d0) if robot.contacts == "mjx" else None,
+        )
+        object.__setattr__(robot, "_device_cache", cached)
+    return cached
+
+
+def _mjx_contact_map(robot, d0) -> np.ndarray | None:
+    """For MJX's contact list, the declared pair each contact belongs to.
+
+    MJX fills in the (static) geom ids of its contacts during collision, so one
+    eager collision pass on the host reads them.
+    """
+    from mujoco import mjx
+
+    with jax.ensure_compile_time_eval():
+        d = mjx.collision(robot.mjx_model, mjx.kinematics(robot.mjx_model, d0))
+    geoms = np.asarray(getattr(d, "_impl", d).contact.geom)
+    if geoms.size == 0:
+        return None
+    lookup = {
+        (min(a, b), max(a, b)): i
+        for i, (a, b) in enumerate(zip(robot.pairs.geom1, robot.pairs.geom2))
+    }
+    return np.array([lookup.get((min(a, b), max(a, b)), -1) for a, b in geoms], dtype=np.int32)
+
+
+def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool = True) -> Poses:
+    """Kinematics (and contact distances) of one motor-space posture.
+
+    Args:
+      robot: a :class:`~ngik_jax.Robot`.
+      q: (n_motors,) posture in motor space (radians / meters).
+      world: poses of the movable objects; default :func:`default_world`.
+      contacts: compute the declared pairs' distances (the expensive part).
+
+    Returns:
+      The :class:`Poses` of ``q``.
+    """
+    from mujoco import mjx
+
+    st = _state(robot)
+    if world is None:
+        world = default_world(robot)
+    q = jnp.asarray(q, jnp.float32)
+    qpos = st["A"] @ q + st["b"]
+    d = st["d0"].replace(qpos=qpos)
+    if robot.mj_model.nmocap:
+        d = d.replace(mocap_pos=jnp.asarray(world.mocap_pos), mocap_quat=jnp.asarray(world.mocap_quat))
+    d = mjx.kinematics(st["mx"], d)
+    npair = robot.npair
+    if contacts and npair:
+        if st["table"] is not None:
+            dist = pair_distances(st["table"], d.geom_xpos, d.geom_xmat)
+        else:
+            dist = _mjx_pair_distances(st, robot, d)
+    else:
+        dist = jnp.zeros((npair,), jnp.float32)
+    return Poses(
+        frame_pos=jnp.concatenate([d.site_xpos, d.xpos], 0),
+        frame_rot=jnp.concatenate([d.site_xmat, d.xmat], 0),
+        geom_pos=d.geom_xpos,
+        geom_rot=d.geom_xmat,
+        qpos=qpos,
+        contact_dist=dist,
+        n_penetrating=jnp.sum(dist < 0.0).astype(jnp.int32) if contacts else jnp.zeros((), jnp.int32),
+    )
+
+
+def _mjx_pair_distances(st, robot, d) -> jax.Array:
+    """Per-pair minimum of MJX's contact distances (MJX's general pipeline)."""
+    from mujoco import mjx
+
+    d = mjx.collision(st["mx"], d)
+    contact = getattr(d, "_impl", d).contact
+    owner = st["mjx_pair_of_contact"]
+    if owner is None:
+        return jnp.ones((robot.npair,), jnp.float32)
+    dist = jnp.where(owner >= 0, contact.dist, jnp.inf)
+    per_pair = jax.ops.segment_min(dist, jnp.asarray(np.maximum(owner, 0)), num_segments=robot.npair)
+    return jnp.minimum(per_pair, 1.0)
+
+
+def make_forward(robot, *, contacts: bool = True):
+    """A jitted, population-batched kinematics function.
+
+    Returns:
+      ``fk(Q (batch, n_motors), world) -> Poses`` with a leading batch axis.
+    """
+
+    @jax.jit
+    def fk(Q: Any, world: World) -> Poses:
+        return jax.vmap(lambda q: forward(robot, q, world, contacts=contacts))(Q)
+
+    return fk

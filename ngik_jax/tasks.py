@@ -1,0 +1,171 @@
+"""Task functions (the paper's Table II): postures to task-space vectors.
+
+A task function maps one kinematics pass to a vector ``t`` (its dimension
+``dim`` is the task space's ``m``); roadmaps cover a user-defined task space
+with postures. Several concatenate into one task space with :func:`concat`.
+Like cost terms, each is a pure function ``fn(poses, q, world, params)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax import _frames as fr
+from ngik_jax.errors import InvalidParameterError
+
+__all__ = ["TaskFn", "task", "position", "rotation", "distance", "angle", "motor", "concat"]
+
+
+@dataclass(frozen=True)
+class TaskFn:
+    """A task function.
+
+    Attributes:
+      fn: ``fn(poses, q, world, params) -> (dim,)``.
+      dim: the task-space dimension ``m``.
+      params: pytree of arrays handed to ``fn``.
+      labels: one name per task coordinate.
+      spec: JSON-able description, stored with roadmaps.
+    """
+
+    fn: Callable[..., jax.Array]
+    dim: int
+    params: Any = None
+    labels: tuple[str, ...] = ()
+    spec: dict = field(default_factory=dict)
+
+    def __call__(self, poses, q, world, params: Any = None) -> jax.Array:
+        out = self.fn(poses, q, world, self.params if params is None else params)
+        return jnp.reshape(jnp.asarray(out, jnp.float32), (self.dim,))
+
+
+def task(fn: Callable[..., jax.Array], dim: int, params: Any = None, *, labels: Sequence[str] = (),
+         spec: dict | None = None) -> TaskFn:
+    """Wrap a user's JAX function ``fn(poses, q, world, params) -> (dim,)`` as a task function."""
+    if not callable(fn):
+        raise InvalidParameterError(f"a task function needs a callable, got {type(fn).__name__}")
+    if not isinstance(dim, (int, np.integer)) or dim < 1:
+        raise InvalidParameterError(f"task dimension must be a positive integer, got {dim!r}")
+    labels = tuple(labels) or tuple(f"t{i}" for i in range(dim))
+    if len(labels) != dim:
+        raise InvalidParameterError(f"{len(labels)} labels for a task of dimension {dim}")
+    return TaskFn(fn, int(dim), params, labels, spec or {"kind": "custom"})
+
+
+def _relative(poses, ref: int | None, v):
+    """Express a world vector in frame ``ref`` (identity when None)."""
+    return v if ref is None else poses.frame_rot[ref].T @ v
+
+
+def _ref(robot, relative_to):
+    return None if relative_to is None else robot.frame(relative_to)
+
+
+def _select(mask) -> np.ndarray:
+    return np.nonzero(np.asarray(fr.mask3(mask)))[0]
+
+
+def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | None = None) -> TaskFn:
+    """Position of a body part (m), optionally in another frame's coordinates, masked.
+
+    Args:
+      robot: the robot.
+      frame: a site or body name.
+      mask: (3,) 0/1: which coordinates form the task vector.
+      relative_to: express the position relative to this frame (origin and axes).
+    """
+    f, ref, sel = robot.frame(frame), _ref(robot, relative_to), _select(mask)
+
+    def fn(poses, q, world, p):
+        v = poses.frame_pos[f] - (0.0 if ref is None else poses.frame_pos[ref])
+        return _relative(poses, ref, v)[sel]
+
+    return TaskFn(fn, len(sel), None, tuple(f"{frame}.{'xyz'[i]}" for i in sel),
+                  {"kind": "position", "frame": frame, "mask": np.asarray(mask, float).tolist(), "relative_to": relative_to})
+
+
+def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1), relative_to: str | None = None) -> TaskFn:
+    """A body axis as a unit vector (world or another frame's coordinates), masked."""
+    f, ref, sel = robot.frame(frame), _ref(robot, relative_to), _select(mask)
+    ax = fr.vector(axis, "rotation axis", unit=True)
+
+    def fn(poses, q, world, p):
+        return _relative(poses, ref, poses.frame_rot[f] @ p)[sel]
+
+    return TaskFn(fn, len(sel), ax, tuple(f"{frame}.axis.{'xyz'[i]}" for i in sel),
+                  {"kind": "rotation", "frame": frame, "axis": np.asarray(ax).tolist(), "relative_to": relative_to})
+
+
+def distance(robot, a: str, b: Any) -> TaskFn:
+    """Distance (m) between two body parts, or a body part and a point or world object.
+
+    ``b`` may be a frame name (world objects are mocap bodies, hence frames) or a
+    fixed (3,) point.
+    """
+    fa, pb = robot.frame(a), fr.point(robot, b, "distance point")
+
+    def fn(poses, q, world, p):
+        v = poses.frame_pos[fa] - fr.get_point(pb, poses, p)
+        return jnp.sqrt(jnp.sum(v * v) + 1e-12)[None]
+
+    return TaskFn(fn, 1, pb.value, (f"|{a}-{pb.label}|",), {"kind": "distance", "a": a, "b": pb.label})
+
+
+def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to: str | None = None) -> TaskFn:
+    """Angle (rad) of the vector from point ``a`` to point ``b`` projected on a plane.
+
+    ``atan2(v[axes[1]], v[axes[0]])`` with ``v = p_b - p_a``, in world
+    coordinates or those of ``relative_to``.
+
+    Args:
+      robot: the robot.
+      a, b: frame names or fixed (3,) points.
+      axes: two distinct axis indices (0=x, 1=y, 2=z) spanning the plane.
+      relative_to: optional frame whose axes are used.
+    """
+    if len(tuple(axes)) != 2 or len(set(axes)) != 2 or not set(axes) <= {0, 1, 2}:
+        raise InvalidParameterError(f"angle axes must be two distinct indices in 0..2, got {axes!r}")
+    pa, pb = fr.point(robot, a, "angle point a"), fr.point(robot, b, "angle point b")
+    ref = _ref(robot, relative_to)
+    i, j = int(axes[0]), int(axes[1])
+
+    def fn(poses, q, world, p):
+        v = _relative(poses, ref, fr.get_point(pb, poses, p["b"]) - fr.get_point(pa, poses, p["a"]))
+        return jnp.arctan2(v[j], v[i])[None]
+
+    params = {"a": pa.value if pa.value is not None else jnp.zeros(3, jnp.float32),
+              "b": pb.value if pb.value is not None else jnp.zeros(3, jnp.float32)}
+    return TaskFn(fn, 1, params, (f"angle({pa.label}->{pb.label})",),
+                  {"kind": "angle", "a": pa.label, "b": pb.label, "axes": [i, j], "relative_to": relative_to})
+
+
+def motor(robot, names: Sequence[str] | str) -> TaskFn:
+    """Motor values themselves as task coordinates (e.g. one finger angle), radians."""
+    names = [names] if isinstance(names, str) else list(names)
+    if not names:
+        raise InvalidParameterError("motor task needs at least one motor name")
+    idx = np.array([robot.motor(n) for n in names])
+
+    def fn(poses, q, world, p):
+        return q[idx]
+
+    return TaskFn(fn, len(idx), None, tuple(names), {"kind": "motor", "names": names})
+
+
+def concat(*tasks: TaskFn) -> TaskFn:
+    """Concatenate task functions into one task space."""
+    if not tasks or not all(isinstance(t, TaskFn) for t in tasks):
+        raise InvalidParameterError("concat needs one or more TaskFn")
+    dims = [t.dim for t in tasks]
+
+    def fn(poses, q, world, p):
+        return jnp.concatenate([t(poses, q, world, pi) for t, pi in zip(tasks, p)])
+
+    return TaskFn(fn, sum(dims), tuple(t.params for t in tasks), sum((t.labels for t in tasks), ()),
+                  {"kind": "concat", "parts": [t.spec for t in tasks]})

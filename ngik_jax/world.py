@@ -1,0 +1,73 @@
+"""The world state: poses of the movable objects around the robot.
+
+World objects are MuJoCo mocap bodies, so moving an obstacle changes data,
+not the compiled model: no recompilation. A :class:`World` is a pytree and can
+be batched (one world per problem) like any other input.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax.errors import InvalidParameterError, ShapeError
+
+__all__ = ["World", "default_world", "move"]
+
+
+class World(NamedTuple):
+    """Poses of the robot's movable world objects (mocap bodies).
+
+    Attributes:
+      mocap_pos: (n_objects, 3) positions, meters, world frame.
+      mocap_quat: (n_objects, 4) orientations as unit quaternions (w, x, y, z).
+    """
+
+    mocap_pos: Any
+    mocap_quat: Any
+
+
+def default_world(robot) -> World:
+    """The world as written in the model file (objects at their MJCF poses)."""
+    m = robot.mj_model
+    pos = np.zeros((m.nmocap, 3))
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (m.nmocap, 1))
+    for b in range(m.nbody):
+        i = m.body_mocapid[b]
+        if i >= 0:
+            pos[i] = m.body_pos[b]
+            quat[i] = m.body_quat[b]
+    return World(jnp.asarray(pos, jnp.float32), jnp.asarray(quat, jnp.float32))
+
+
+def move(robot, world: World, name: str, pos: Any = None, quat: Any = None) -> World:
+    """Return a copy of ``world`` with object ``name`` at a new pose (host side).
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot` the world belongs to.
+      world: the current world.
+      name: a world object (mocap body) name, e.g. ``"table"``.
+      pos: (3,) new position in meters, or None to keep it.
+      quat: (4,) new orientation (w, x, y, z), or None to keep it.
+
+    Raises:
+      UnknownNameError: no such object (the message lists them).
+      ShapeError, InvalidParameterError: bad pose values.
+    """
+    i = robot.mocap(name)
+    mp, mq = np.array(world.mocap_pos), np.array(world.mocap_quat)
+    if pos is not None:
+        p = np.asarray(pos, dtype=np.float64)
+        if p.shape != (3,):
+            raise ShapeError(f"position of {name!r} must have shape (3,), got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise InvalidParameterError(f"position of {name!r} is not finite")
+        mp[i] = p
+    if quat is not None:
+        qv = np.asarray(quat, dtype=np.float64)
+        if qv.shape != (4,) or not np.all(np.isfinite(qv)) or np.linalg.norm(qv) < 1e-9:
+            raise InvalidParameterError(f"orientation of {name!r} must be a finite nonzero (4,) quaternion")
+        mq[i] = qv / np.linalg.norm(qv)
+    return World(jnp.asarray(mp, jnp.float32), jnp.asarray(mq, jnp.float32))
