@@ -1,4 +1,9 @@
-"""Forward kinematics and contacts of one posture, through MJX.
+"""Forward kinematics and contacts of one posture.
+
+Two kinematics paths compute the same quantities as MuJoCo's ``mj_kinematics``:
+MJX's (any model MJX supports) and the library's level-parallel tree pass
+(:mod:`ngik_jax.treefk`, hinge and slide joints only), which compiles several
+times faster; :func:`~ngik_jax.load_robot` picks the tree path when it applies.
 
 :func:`forward` is written for ONE posture; batch it with ``jax.vmap`` over a
 population and again over independent problems, under ``jax.jit``::
@@ -17,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ngik_jax import treefk
 from ngik_jax.contacts import build_pair_table, pair_distances
 from ngik_jax.world import World, default_world
 
@@ -61,11 +67,14 @@ def _state(robot) -> dict:
     if cached is None:
         from mujoco import mjx
 
+        use_tree = robot.kinematics == "tree"
+        need_mjx = not use_tree or robot.contacts == "mjx"
         # built once, outside any trace, even when first called under jit
         with jax.ensure_compile_time_eval():
-            mx = robot.mjx_model
-            d0 = mjx.make_data(mx)
+            mx = robot.mjx_model if need_mjx else None
+            d0 = mjx.make_data(mx) if need_mjx else None
         cached = dict(
+            tree=treefk.build(robot.mj_model) if use_tree else None,
             mx=mx,
             d0=d0,
             A=np.asarray(robot.coupling.A, np.float32),
@@ -111,40 +120,52 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
     Returns:
       The :class:`Poses` of ``q``.
     """
-    from mujoco import mjx
-
     st = _state(robot)
     if world is None:
         world = default_world(robot)
     q = jnp.asarray(q, jnp.float32)
     qpos = st["A"] @ q + st["b"]
-    d = st["d0"].replace(qpos=qpos)
-    if robot.mj_model.nmocap:
-        d = d.replace(mocap_pos=jnp.asarray(world.mocap_pos), mocap_quat=jnp.asarray(world.mocap_quat))
-    d = mjx.kinematics(st["mx"], d)
+    d = None
+    if st["tree"] is not None:
+        xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = treefk.kinematics(
+            st["tree"], qpos, jnp.asarray(world.mocap_pos, jnp.float32), jnp.asarray(world.mocap_quat, jnp.float32))
+    else:
+        from mujoco import mjx
+
+        d = st["d0"].replace(qpos=qpos)
+        if robot.mj_model.nmocap:
+            d = d.replace(mocap_pos=jnp.asarray(world.mocap_pos), mocap_quat=jnp.asarray(world.mocap_quat))
+        d = mjx.kinematics(st["mx"], d)
+        xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = (
+            d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.geom_xpos, d.geom_xmat)
     npair = robot.npair
     if contacts and npair:
         if st["table"] is not None:
-            dist = pair_distances(st["table"], d.geom_xpos, d.geom_xmat)
+            dist = pair_distances(st["table"], geom_pos, geom_mat)
         else:
-            dist = _mjx_pair_distances(st, robot, d)
+            dist = _mjx_pair_distances(st, robot, qpos, world, d)
     else:
         dist = jnp.zeros((npair,), jnp.float32)
     return Poses(
-        frame_pos=jnp.concatenate([d.site_xpos, d.xpos], 0),
-        frame_rot=jnp.concatenate([d.site_xmat, d.xmat], 0),
-        geom_pos=d.geom_xpos,
-        geom_rot=d.geom_xmat,
+        frame_pos=jnp.concatenate([site_pos, xpos], 0),
+        frame_rot=jnp.concatenate([site_mat, xmat], 0),
+        geom_pos=geom_pos,
+        geom_rot=geom_mat,
         qpos=qpos,
         contact_dist=dist,
         n_penetrating=jnp.sum(dist < 0.0).astype(jnp.int32) if contacts else jnp.zeros((), jnp.int32),
     )
 
 
-def _mjx_pair_distances(st, robot, d) -> jax.Array:
+def _mjx_pair_distances(st, robot, qpos, world, d) -> jax.Array:
     """Per-pair minimum of MJX's contact distances (MJX's general pipeline)."""
     from mujoco import mjx
 
+    if d is None:  # kinematics ran on the tree path: MJX needs its own data
+        d = st["d0"].replace(qpos=qpos)
+        if robot.mj_model.nmocap:
+            d = d.replace(mocap_pos=jnp.asarray(world.mocap_pos), mocap_quat=jnp.asarray(world.mocap_quat))
+        d = mjx.kinematics(st["mx"], d)
     d = mjx.collision(st["mx"], d)
     contact = getattr(d, "_impl", d).contact
     owner = st["mjx_pair_of_contact"]

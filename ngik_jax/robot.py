@@ -88,6 +88,8 @@ class Robot:
       pairs: the declared contact pairs.
       contacts: ``"primitive"`` (the library's capsule/sphere/box distances) or
         ``"mjx"`` (MJX's general collision pipeline).
+      kinematics: ``"tree"`` (the library's level-parallel pass, hinge and slide
+        joints) or ``"mjx"`` (MJX's kinematics).
       model_hash: SHA-256 of the kinematics, geometry and coupling.
     """
 
@@ -102,6 +104,7 @@ class Robot:
     frame_names: tuple[str, ...]
     pairs: ContactPairs
     contacts: str
+    kinematics: str
     model_hash: str
     _frame_index: dict[str, int] = field(repr=False)
     _mjx: Any = field(default=None, repr=False)
@@ -333,6 +336,7 @@ def load_robot(
     velocity_limits: Any = None,
     name: str | None = None,
     contacts: str = "auto",
+    kinematics: str = "auto",
 ) -> Robot:
     """Load a robot from an MJCF/URDF file, an XML string or a ``mujoco.MjModel``.
 
@@ -351,6 +355,8 @@ def load_robot(
       contacts: ``"primitive"``, ``"mjx"`` or ``"auto"`` (primitive when every
         declared pair is made of planes, spheres, capsules and boxes, with no
         box-box or plane-box pair; MJX otherwise).
+      kinematics: ``"tree"``, ``"mjx"`` or ``"auto"`` (tree when every joint is
+        a hinge or a slide; MJX otherwise).
 
     Returns:
       The :class:`Robot`.
@@ -414,6 +420,13 @@ def load_robot(
             "the primitive contact path handles plane, sphere, capsule and box pairs "
             "(no box-box, plane-box); use contacts='mjx' for this model"
         )
+    if kinematics not in ("auto", "tree", "mjx"):
+        raise InvalidParameterError(f"kinematics must be 'auto', 'tree' or 'mjx', got {kinematics!r}")
+    from ngik_jax import treefk
+
+    if kinematics == "tree" and not treefk.supported(m):
+        raise ModelError("the tree kinematics path handles hinge and slide joints only; use kinematics='mjx'")
+    kin = "tree" if kinematics == "tree" or (kinematics == "auto" and treefk.supported(m)) else "mjx"
     backend = "primitive" if (contacts == "primitive" or (contacts == "auto" and supported)) else "mjx"
     robot_name = name or (m.names[: m.names.index(b"\0")].decode() if m.names else "") or stem
     return Robot(
@@ -428,6 +441,7 @@ def load_robot(
         frame_names=frame_names,
         pairs=pairs,
         contacts=backend,
+        kinematics=kin,
         model_hash=_hash(m, coup, lo, hi),
         _frame_index=index,
     )

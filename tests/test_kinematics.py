@@ -69,6 +69,7 @@ def test_third_party_humanoid_against_c_mujoco(rng):
     path = os.path.join(os.path.dirname(dm_control.__file__), "suite", "humanoid.xml")
     robot = nj.load_robot(path)
     assert robot.name == "humanoid" and robot.n_motors == 21 and robot.contacts == "primitive"
+    assert robot.kinematics == "mjx"  # it has a free joint
     fk = nj.make_forward(robot)
     Q = robot.random_postures(rng, 16)
     _check_against_mujoco(robot, fk, Q, nj.default_world(robot))
@@ -152,3 +153,12 @@ def test_mjx_contact_path_agrees_with_primitive(rng):
     clear = (np.abs(a) > 2e-3) & (a > -0.04 + 1e-4)  # radii sum 0.04: cores apart
     assert np.any(clear & (a < 0)) and np.any(clear & (a > 0))
     np.testing.assert_array_equal(a[clear] < 0, b[clear] < 0)
+
+
+def test_mjx_kinematics_path_agrees_with_c_mujoco(rng):
+    """The MJX kinematics path (used for free and ball joints) also matches C MuJoCo."""
+    from conftest import TOY_XML
+
+    robot = nj.load_robot(TOY_XML, kinematics="mjx")
+    assert robot.kinematics == "mjx"
+    _check_against_mujoco(robot, nj.make_forward(robot), robot.random_postures(rng, 8), nj.default_world(robot))
