@@ -1,0 +1,69 @@
+"""ngik_jax: natural-gradient inverse kinematics (xNES) on MuJoCo-MJX, batched in JAX.
+
+The device side of the library: robot models, batched kinematics and contacts,
+cost terms, task functions, optimizers and the batched solver. See the README
+for an overview and ``notebooks/`` for tutorials.
+"""
+
+from ngik_jax._cache import enable_compilation_cache
+
+enable_compilation_cache()
+
+from ngik_jax import costs, optimizers, robots, tasks  # noqa: E402
+from ngik_jax.costs import Cost, CostValue, Term, compose  # noqa: E402
+from ngik_jax.errors import (  # noqa: E402
+    InvalidParameterError,
+    ModelError,
+    ModelMismatchError,
+    NGIKError,
+    PlanningError,
+    RoadmapFileError,
+    ShapeError,
+    UnknownNameError,
+)
+from ngik_jax.kinematics import Poses, forward, make_forward  # noqa: E402
+from ngik_jax.optimizers import OPTIMIZERS, make_optimizer, minimize  # noqa: E402
+from ngik_jax.robot import ContactPairs, Coupling, Robot, load_robot  # noqa: E402
+from ngik_jax.solve import Problem, SolveResult, Solver, solve  # noqa: E402
+from ngik_jax.tasks import TaskFn  # noqa: E402
+from ngik_jax.world import World, default_world, move  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "enable_compilation_cache",
+    "costs",
+    "tasks",
+    "optimizers",
+    "robots",
+    "OPTIMIZERS",
+    "make_optimizer",
+    "minimize",
+    "Problem",
+    "SolveResult",
+    "Solver",
+    "solve",
+    "Cost",
+    "CostValue",
+    "Term",
+    "compose",
+    "TaskFn",
+    "NGIKError",
+    "ModelError",
+    "UnknownNameError",
+    "ShapeError",
+    "InvalidParameterError",
+    "RoadmapFileError",
+    "ModelMismatchError",
+    "PlanningError",
+    "Poses",
+    "forward",
+    "make_forward",
+    "Robot",
+    "Coupling",
+    "ContactPairs",
+    "load_robot",
+    "World",
+    "default_world",
+    "move",
+]

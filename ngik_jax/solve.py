@@ -1,0 +1,246 @@
+"""NGIK: solve for postures that minimise a composed cost, one or many at once.
+
+:class:`Solver` binds a robot, a composed :class:`~ngik_jax.Cost` and an
+optimizer (xNES by default, the paper's NGIK) into jitted functions that run
+the optimizer to its stop rule entirely on the device
+(:func:`~ngik_jax.optimizers.minimize`). :meth:`Solver.solve` solves one
+problem; :meth:`Solver.solve_batch` solves many independent problems in one
+device batch (problems x population postures evaluated together), each with
+its own start, key, world, cost parameters (targets) and weights. Everything
+per-problem is data: changing it does not recompile.
+
+>>> import numpy as np, ngik_jax as nj                      # doctest: +SKIP
+>>> robot = nj.robots.icub("table")                        # doctest: +SKIP
+>>> cost = nj.compose(home=nj.costs.home_posture(robot),
+...                   reach=nj.costs.position(robot, "l_palm", (0.25, 0.15, 0.1), weight=1e4))
+>>> res = nj.Solver(robot, cost).solve(robot.home, seed=0)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax.costs import Cost
+from ngik_jax.errors import InvalidParameterError, ShapeError
+from ngik_jax.kinematics import forward
+from ngik_jax.optimizers import Optimizer, make_optimizer, minimize, stop_reason_name
+from ngik_jax.world import World, default_world
+
+__all__ = ["Problem", "SolveResult", "Solver", "solve"]
+
+
+class Problem(NamedTuple):
+    """Per-problem data (a pytree; batched with a leading axis in batches).
+
+    Attributes:
+      world: the :class:`~ngik_jax.World` the posture is evaluated in.
+      params: cost parameters, dict term name -> params pytree.
+      weights: cost weights, dict term name -> scalar.
+    """
+
+    world: World
+    params: dict
+    weights: dict
+
+
+class SolveResult(NamedTuple):
+    """What a solve returns (NumPy; a leading problem axis for batches).
+
+    Attributes:
+      q: (n_motors,) the best posture, within the motor limits.
+      cost: () its total cost, evaluated without noise.
+      terms: dict term name -> () weighted contribution at ``q``.
+      feasible: () bool, every hard constraint satisfied at ``q``.
+      n_evals: () evaluations used.
+      best_eval: () evaluation count at which ``q`` was found.
+      history_cost: (H,) best cost after each generation.
+      history_evals: (H,) evaluations after each generation.
+      n_nonfinite: () evaluations whose cost was NaN or infinite.
+      stop_reason: () int code; :meth:`stop_reason_name` gives the name.
+    """
+
+    q: np.ndarray
+    cost: np.ndarray
+    terms: dict
+    feasible: np.ndarray
+    n_evals: np.ndarray
+    best_eval: np.ndarray
+    history_cost: np.ndarray
+    history_evals: np.ndarray
+    n_nonfinite: np.ndarray
+    stop_reason: np.ndarray
+
+    def stop_reason_name(self) -> str | list[str]:
+        """Name(s) of the stop rule(s) that ended the run."""
+        codes = np.asarray(self.stop_reason)
+        return stop_reason_name(codes) if codes.ndim == 0 else [stop_reason_name(c) for c in codes.ravel()]
+
+
+class Solver:
+    """A robot, a cost and an optimizer bound into compiled solve functions.
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot`.
+      cost: the composed :class:`~ngik_jax.Cost`.
+      optimizer: a registry name (``"xnes"``, ``"sir"``, ``"sird"``, ``"mh"``,
+        ``"nelder_mead"``) or an :class:`~ngik_jax.optimizers.Optimizer`.
+      popsize: population for population optimizers (the paper: 300);
+        None keeps the optimizer's default.
+      optimizer_params: dynamic hyperparameters (e.g. ``XNESParams``); the
+        defaults follow the paper (xNES initial sigma 0.4 rad).
+      max_evals: evaluation budget per problem.
+      patience_evals: stop after this many evaluations without improvement.
+      sigma_tol: stop when the search spread falls below this.
+      noise_std: robustness noise (rad) on evaluated postures (paper, sec. III).
+      limit_penalty: weight of the squared excursion beyond the motor limits.
+    """
+
+    def __init__(
+        self,
+        robot,
+        cost: Cost,
+        optimizer: str | Optimizer = "xnes",
+        *,
+        popsize: int | None = 300,
+        optimizer_params: Any = None,
+        max_evals: int = 60_000,
+        patience_evals: int | None = 15_000,
+        sigma_tol: float = 1e-4,
+        noise_std: float = 0.0,
+        limit_penalty: float = 1e3,
+    ):
+        if not isinstance(cost, Cost):
+            raise InvalidParameterError(f"cost must be a ngik_jax.Cost (see ngik_jax.compose), got {type(cost).__name__}")
+        self.robot, self.cost = robot, cost
+        if isinstance(optimizer, str):
+            # popsize applies to the population methods; MH (one chain) and the
+            # simplex have their own.
+            population = optimizer in ("xnes", "sir", "sird") and popsize is not None
+            optimizer = make_optimizer(optimizer, robot.n_motors, **({"popsize": popsize} if population else {}))
+        if optimizer.dim != robot.n_motors:
+            raise ShapeError(f"optimizer dimension {optimizer.dim} != robot motors {robot.n_motors}")
+        self.optimizer = optimizer
+        self.optimizer_params = optimizer.default_params() if optimizer_params is None else optimizer_params
+        self.settings = dict(max_evals=int(max_evals), patience_evals=patience_evals, sigma_tol=float(sigma_tol),
+                             noise_std=float(noise_std), limit_penalty=float(limit_penalty))
+        self._lower = jnp.asarray(robot.lower, jnp.float32)
+        self._upper = jnp.asarray(robot.upper, jnp.float32)
+        self._one = jax.jit(self._solve_one)
+        self._many = jax.jit(jax.vmap(self._solve_one, in_axes=(0, 0, 0, None)))
+        self._eval = jax.jit(jax.vmap(self._evaluate, in_axes=(0, 0)))
+
+    # ------------------------------------------------------------ device side
+    def _evaluate(self, q, problem: Problem):
+        poses = forward(self.robot, q, problem.world, contacts=self.cost.needs_contacts)
+        return self.cost.evaluate(poses, q, problem.world, problem.params, problem.weights)
+
+    def objective(self, X, problem: Problem):
+        """Total costs of a population ``X`` (pop, n_motors) for one problem (JAX)."""
+        return jax.vmap(lambda q: self._evaluate(q, problem).total)(X)
+
+    def _solve_one(self, q0, key, problem: Problem, opt_params):
+        s = self.settings
+        res = minimize(
+            self.optimizer, self.objective, q0, key, data=problem, params=opt_params,
+            lower=self._lower, upper=self._upper, max_evals=s["max_evals"],
+            patience_evals=s["patience_evals"], sigma_tol=s["sigma_tol"],
+            noise_std=s["noise_std"], limit_penalty=s["limit_penalty"],
+        )
+        value = self._evaluate(res.x, problem)
+        return res, value
+
+    # ------------------------------------------------------------ host side
+    def problem(self, world: World | None = None, params: Mapping | None = None,
+                weights: Mapping | None = None) -> Problem:
+        """A validated :class:`Problem` (defaults: the model's world, the cost's params and weights)."""
+        world = default_world(self.robot) if world is None else world
+        params = self.cost.with_params(params) if params is not None else self.cost.params
+        weights = self.cost.with_weights(weights) if weights is not None else self.cost.weights
+        return Problem(world, params, weights)
+
+    def solve(self, q0: Any = None, *, seed: int | None = 0, key: jax.Array | None = None,
+              world: World | None = None, params: Mapping | None = None,
+              weights: Mapping | None = None) -> SolveResult:
+        """Solve one problem.
+
+        Args:
+          q0: (n_motors,) start posture; default the robot's home.
+          seed: integer seed (ignored when ``key`` is given).
+          key: a JAX PRNG key.
+          world, params, weights: the problem's data (see :meth:`problem`).
+
+        Returns:
+          A :class:`SolveResult`. The same key gives the same result.
+        """
+        q0 = self.robot.home if q0 is None else q0
+        q0 = jnp.asarray(self.robot.check_posture(q0, batch=False), jnp.float32)
+        key = jax.random.key(int(seed)) if key is None else key
+        res, value = self._one(q0, key, self.problem(world, params, weights), self.optimizer_params)
+        return _to_numpy(res, value)
+
+    def solve_batch(self, q0: Any, *, seed: int | None = 0, keys: jax.Array | None = None,
+                    problems: Problem | None = None) -> SolveResult:
+        """Solve many independent problems in one device batch.
+
+        Args:
+          q0: (P, n_motors) start postures.
+          seed: integer seed; problem ``i`` uses ``fold_in(key(seed), i)``.
+          keys: (P,) PRNG keys, instead of ``seed``.
+          problems: a :class:`Problem` whose leaves have a leading axis P, or
+            None for P copies of the default problem (see :meth:`stack`).
+
+        Returns:
+          A :class:`SolveResult` with a leading axis P.
+        """
+        Q0 = jnp.asarray(self.robot.check_posture(q0), jnp.float32)
+        if Q0.ndim != 2:
+            raise ShapeError(f"q0 for a batch must be (P, {self.robot.n_motors}), got {Q0.shape}")
+        n = Q0.shape[0]
+        if keys is None:
+            base = jax.random.key(int(seed))
+            keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n))
+        if problems is None:
+            problems = self.stack([self.problem()] * n)
+        lead = {np.shape(x)[0] for x in jax.tree_util.tree_leaves(problems)}
+        if lead != {n}:
+            raise ShapeError(f"every leaf of problems needs a leading axis of {n} (the batch), got {sorted(lead)}")
+        res, value = self._many(Q0, keys, problems, self.optimizer_params)
+        return _to_numpy(res, value)
+
+    @staticmethod
+    def stack(problems: list[Problem]) -> Problem:
+        """Stack single problems into one batched :class:`Problem`."""
+        if not problems:
+            raise InvalidParameterError("no problems to stack")
+        return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *problems)
+
+    def evaluate(self, Q: Any, problem: Problem | None = None):
+        """Costs of postures ``Q`` (B, n_motors) in one problem: a batched :class:`~ngik_jax.CostValue` (NumPy)."""
+        Q = jnp.asarray(self.robot.check_posture(Q), jnp.float32).reshape(-1, self.robot.n_motors)
+        problem = self.problem() if problem is None else problem
+        batched = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (Q.shape[0],) + jnp.shape(x)), problem)
+        return jax.tree_util.tree_map(np.asarray, self._eval(Q, batched))
+
+
+def _to_numpy(res, value) -> SolveResult:
+    g = lambda x: np.asarray(x)
+    return SolveResult(
+        q=g(res.x), cost=g(value.total), terms={k: g(v) for k, v in value.terms.items()},
+        feasible=g(value.feasible), n_evals=g(res.n_evals), best_eval=g(res.best_eval),
+        history_cost=g(res.history_cost), history_evals=g(res.history_evals),
+        n_nonfinite=g(res.n_nonfinite), stop_reason=g(res.stop_reason),
+    )
+
+
+def solve(robot, cost: Cost, q0: Any = None, *, seed: int = 0, world: World | None = None,
+          optimizer: str = "xnes", **settings: Any) -> SolveResult:
+    """One-call NGIK: build a :class:`Solver` and solve one problem.
+
+    For repeated solves keep the :class:`Solver`: it holds the compiled functions.
+    """
+    return Solver(robot, cost, optimizer, **settings).solve(q0, seed=seed, world=world)
