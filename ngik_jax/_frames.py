@@ -35,6 +35,8 @@ def point(robot, spec: Any, what: str) -> PointRef:
 def vector(value: Any, what: str, n: int = 3, *, unit: bool = False) -> jnp.ndarray:
     """A finite float32 vector of length ``n`` (normalised when ``unit``)."""
     try:
+        if value is None:  # NumPy would turn None into NaN
+            raise TypeError
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise InvalidParameterError(f"{what} must be a numeric vector of length {n}, got {value!r}") from None

@@ -246,6 +246,8 @@ class Cost:
         return {n: dict(t.spec, weight=t.weight, hard=t.hard) for n, t in self._terms.items()}
 
     def __add__(self, other: Cost) -> Cost:
+        if not isinstance(other, Cost):
+            return NotImplemented
         clash = set(self.names) & set(other.names)
         if clash:
             raise InvalidParameterError(f"both costs have terms named {sorted(clash)}")
@@ -295,6 +297,7 @@ def compose(terms: Mapping[str, Term] | None = None, /, *, weights: Mapping[str,
 
 
 # ----------------------------------------------------------------- geometry
+_NEAR = 1e-4  # m: below this distance a pointing direction is undefined
 def _unit(v):
     return v / jnp.sqrt(jnp.sum(v * v) + 1e-12)
 
@@ -323,7 +326,10 @@ def home_posture(robot, *, home: Any = None, weights: Any = None, weight: float 
     """
     n = robot.n_motors
     h = fr.vector(robot.home if home is None else home, "home posture", n)
-    w = np.asarray(robot.home_weights if weights is None else weights, dtype=np.float64)
+    try:
+        w = np.asarray(robot.home_weights if weights is None else weights, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"home-posture weights must be numbers, got {weights!r}") from None
     if w.shape != (n,):
         raise ShapeError(f"home-posture weights must have shape ({n},), got {w.shape}")
     if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
@@ -371,11 +377,13 @@ def collision(robot, *, depth_weight: float = 0.0, margin: float = 0.0, ignore: 
       depth_weight: weight of the summed penetration depth (1/m), >= 0.
       margin: safety margin (m), >= 0: pairs closer than this count as contacts.
       ignore: names of geoms or bodies (with their subtrees) whose pairs are
-        left out, e.g. ``("box",)`` while holding the box.
+        left out, e.g. ``("box",)`` while holding the box (one name may be
+        given as a plain string).
       weight: the term's weight.
     """
     if robot.npair == 0:
         raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs")
+    ignore = (ignore,) if isinstance(ignore, str) else tuple(ignore)
     mask = _pair_mask(robot, ignore)
     params = {
         "mask": jnp.asarray(mask),
@@ -397,9 +405,10 @@ def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: st
              weight: float = 1.0) -> Term:
     """A body part to a point, a box or a sphere (zero cost inside), or to another body part.
 
-    Cost: ``|mask * e|^2`` (m^2) where ``e`` is the offset from the frame to the
-    target volume (zero inside it). Masking world axes attracts to a plane
-    (one axis) or a line (two axes).
+    Cost: ``|e|^2`` (m^2) where ``e`` is the offset from ``mask * (frame - target)``
+    to the target volume (zero inside it). Masked-out world axes are ignored:
+    keeping one axis attracts to a plane, two axes to a line; a masked box or
+    sphere becomes a slab or a cylinder.
 
     Args:
       robot: the robot.
@@ -427,13 +436,15 @@ def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: st
     sphere = shape == "sphere"
 
     def fn(poses, q, world, p):
-        e = poses.frame_pos[f] - fr.get_point(tgt, poses, p["target"])
+        # masked-out axes are ignored before the volume is applied, so a masked
+        # sphere is a cylinder (two axes kept) or a slab (one axis kept)
+        e = p["mask"] * (poses.frame_pos[f] - fr.get_point(tgt, poses, p["target"]))
         if sphere:
             r = jnp.sqrt(jnp.sum(e * e) + 1e-12)
             e = e * jnp.maximum(0.0, 1.0 - p["half"][0] / r)
         else:
             e = e - jnp.clip(e, -p["half"], p["half"])
-        return jnp.sum(p["mask"] * e * e)
+        return jnp.sum(e * e)
 
     params = {"target": tgt.value if tgt.value is not None else jnp.zeros(3, jnp.float32), "mask": m, "half": half}
     return Term(fn, params, _weight(weight, "position"),
@@ -470,7 +481,8 @@ def orientation(robot, frame: str, *, axis: Any = (0, 0, 1), target: Any = (0, 0
 
     return Term(fn, {"axis": ax, "direction": direction, "target_axis": tax}, _weight(weight, "orientation"),
                 spec={"kind": "orientation", "frame": frame, "axis": np.asarray(ax).tolist(),
-                      "target": target if isinstance(target, str) else np.asarray(direction).tolist()})
+                      "target": target if isinstance(target, str) else np.asarray(direction).tolist(),
+                      "target_axis": np.asarray(tax).tolist() if other is not None else None})
 
 
 def pointing(robot, frame: str, target: Any, *, axis: Any = (0, 0, 1), distance: float | None = None,
@@ -479,8 +491,9 @@ def pointing(robot, frame: str, target: Any, *, axis: Any = (0, 0, 1), distance:
 
     Cost ``(1 - u . w) / 2`` with ``w`` the unit vector from the frame to the
     target, plus ``distance_weight * (|target - frame| - distance)^2`` when
-    ``distance`` is given (m^2). A target at the frame itself gives ``w = 0``
-    and the cost 1/2 (no NaN).
+    ``distance`` is given (m^2). Within 0.1 mm of the frame ``w`` fades
+    linearly to zero, so a target at the frame itself gives the cost 1/2
+    (no NaN, in value or gradient).
 
     Args:
       robot: the robot.
@@ -500,7 +513,9 @@ def pointing(robot, frame: str, target: Any, *, axis: Any = (0, 0, 1), distance:
 
     def fn(poses, q, world, p):
         w = fr.get_point(tgt, poses, p["target"]) - poses.frame_pos[f]
-        n = jnp.sqrt(jnp.sum(w * w) + 1e-12)
+        # within _NEAR of the frame the direction fades linearly to zero: float32
+        # round-off (~1e-7 m) then cannot turn a target at the frame into a direction
+        n = jnp.sqrt(jnp.maximum(jnp.sum(w * w), _NEAR**2))
         c = _align(_axis(poses, f, p["axis"]), w / n)
         if use_dist:
             c = c + p["distance_weight"] * (n - p["distance"]) ** 2

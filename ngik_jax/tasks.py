@@ -129,11 +129,17 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
       axes: two distinct axis indices (0=x, 1=y, 2=z) spanning the plane.
       relative_to: optional frame whose axes are used.
     """
-    if len(tuple(axes)) != 2 or len(set(axes)) != 2 or not set(axes) <= {0, 1, 2}:
+    try:
+        given = tuple(axes)
+        pair = tuple(int(i) for i in given)
+        ok = len(pair) == 2 and pair == given and len(set(pair)) == 2 and set(pair) <= {0, 1, 2}
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise InvalidParameterError(f"angle axes must be two distinct indices in 0..2, got {axes!r}")
     pa, pb = fr.point(robot, a, "angle point a"), fr.point(robot, b, "angle point b")
     ref = _ref(robot, relative_to)
-    i, j = int(axes[0]), int(axes[1])
+    i, j = pair
 
     def fn(poses, q, world, p):
         v = _relative(poses, ref, fr.get_point(pb, poses, p["b"]) - fr.get_point(pa, poses, p["a"]))
