@@ -1,0 +1,267 @@
+"""Exponential natural evolution strategies (xNES), with a full shape matrix.
+
+Reference: T. Glasmachers, T. Schaul, Y. Sun, D. Wierstra and J. Schmidhuber,
+"Exponential Natural Evolution Strategies", GECCO 2010. The update follows the
+authors' PyBrain implementation (``pybrain/optimization/distributionbased/
+xnes.py``), with the step size ``sigma`` kept apart from the shape matrix ``B``
+(``det B = 1``).
+
+One generation with population ``lambda``:
+
+1. ``z_k ~ N(0, I)``, ``x_k = mu + sigma * B @ z_k``.
+2. Rank by cost (``k = 1`` the lowest; NaN/inf last; ties by index order) and
+   give sample ``k`` the utility
+   ``u_k = max(0, ln(lambda/2 + 1) - ln k) / sum_j max(0, ln(lambda/2 + 1) - ln j)
+   - 1/lambda`` (they sum to 0).
+3. ``g_delta = sum_k u_k z_k``, ``G_M = sum_k u_k (z_k z_k^T - I)``,
+   ``g_sigma = tr(G_M) / d``, ``G_B = G_M - g_sigma I``.
+4. ``mu += eta_mu sigma B g_delta``; ``sigma *= exp(eta_sigma / 2 g_sigma)``;
+   ``B = B @ expm(eta_B / 2 G_B)``, a *matrix* exponential, computed exactly
+   through ``eigh`` since ``G_B`` is symmetric.
+
+``B`` is renormalised to ``|det B| = 1`` every ``renorm_every`` generations
+(float32 drift) and ``sigma`` is clamped to ``[sigma_min, sigma_max]``.
+
+With ``diagonal=True`` only the diagonal of ``G_B`` is used, so ``B`` stays
+diagonal: this is separable NES (SNES, Schaul et al. 2011), with SNES's
+learning rate ``(3 + ln d) / (5 sqrt d)`` for both ``eta_sigma`` and ``eta_B``.
+It cannot learn correlations; it is the variant that evosax 0.3's "xNES"
+(element-wise exp) silently is.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax.optimizers.base import (
+    Optimizer,
+    check_dim,
+    check_int,
+    float_dtype,
+    sanitize_costs,
+    update_best,
+)
+
+__all__ = [
+    "XNESParams",
+    "XNESState",
+    "xnes",
+    "default_popsize",
+    "default_learning_rate",
+    "snes_learning_rate",
+    "utility_weights",
+    "rank_utilities",
+    "expm_symmetric",
+]
+
+Array = jax.Array
+
+
+class XNESParams(NamedTuple):
+    """Dynamic hyperparameters of xNES (scalar arrays).
+
+    Attributes:
+      sigma0: initial step size (the paper: 0.4 rad).
+      eta_mu: learning rate of the mean (1).
+      eta_sigma: learning rate of the step size.
+      eta_B: learning rate of the shape matrix.
+      sigma_min: lower clamp of sigma.
+      sigma_max: upper clamp of sigma.
+    """
+
+    sigma0: Array
+    eta_mu: Array
+    eta_sigma: Array
+    eta_B: Array
+    sigma_min: Array
+    sigma_max: Array
+
+
+class XNESState(NamedTuple):
+    """State of xNES.
+
+    Attributes:
+      mean: (d,) search distribution mean ``mu``.
+      sigma: () step size.
+      B: (d, d) shape matrix, ``|det B| = 1``.
+      z: (popsize, d) standard normal draws of the last ``ask``.
+      gen: () int32, generations told so far.
+      best_x: (d,) best candidate ever told.
+      best_cost: () its cost.
+    """
+
+    mean: Array
+    sigma: Array
+    B: Array
+    z: Array
+    gen: Array
+    best_x: Array
+    best_cost: Array
+
+
+def default_popsize(dim: int) -> int:
+    """The xNES default population size ``4 + floor(3 ln d)`` (15 at d = 41)."""
+    return 4 + int(math.floor(3.0 * math.log(dim)))
+
+
+def default_learning_rate(dim: int) -> float:
+    """xNES's ``eta_sigma = eta_B = (9 + 3 ln d) / (5 d sqrt d)`` (0.0153 at d = 41)."""
+    return (9.0 + 3.0 * math.log(dim)) / (5.0 * dim * math.sqrt(dim))
+
+
+def snes_learning_rate(dim: int) -> float:
+    """SNES's step-size learning rate ``(3 + ln d) / (5 sqrt d)``."""
+    return (3.0 + math.log(dim)) / (5.0 * math.sqrt(dim))
+
+
+def utility_weights(popsize: int) -> np.ndarray:
+    """The published rank-based utilities, best rank first.
+
+    Args:
+      popsize: population size ``lambda``.
+
+    Returns:
+      (popsize,) float64 utilities ``u_1 >= ... >= u_lambda`` summing to 0.
+    """
+    ranks = np.arange(1, popsize + 1)
+    raw = np.maximum(0.0, np.log(popsize / 2.0 + 1.0) - np.log(ranks))
+    return raw / raw.sum() - 1.0 / popsize
+
+
+def rank_utilities(costs: Array, weights: Array) -> Array:
+    """Assign rank utilities to samples: lowest cost gets ``weights[0]``.
+
+    NaN ranks last (as +inf); ties are broken by index order (stable sort), so
+    the utilities are a permutation of ``weights`` and still sum to 0.
+
+    Args:
+      costs: (n,) costs.
+      weights: (n,) utilities by rank, best first.
+
+    Returns:
+      (n,) utility of each sample.
+    """
+    order = jnp.argsort(sanitize_costs(costs), stable=True)
+    return jnp.zeros_like(weights).at[order].set(weights)
+
+
+def expm_symmetric(A: Array) -> Array:
+    """Matrix exponential of a symmetric matrix via its eigendecomposition.
+
+    Args:
+      A: (d, d) symmetric matrix.
+
+    Returns:
+      (d, d) ``expm(A) = V diag(exp(w)) V^T``.
+    """
+    w, V = jnp.linalg.eigh(A)
+    return (V * jnp.exp(w)) @ V.T
+
+
+def _natural_gradients(z: Array, u: Array) -> tuple[Array, Array, Array]:
+    """xNES gradients ``(g_delta (d,), g_sigma (), G_B (d, d))`` from z and u."""
+    d = z.shape[1]
+    eye = jnp.eye(d, dtype=z.dtype)
+    g_delta = u @ z
+    G_M = (z * u[:, None]).T @ z - jnp.sum(u) * eye
+    g_sigma = jnp.trace(G_M) / d
+    return g_delta, g_sigma, G_M - g_sigma * eye
+
+
+def _renormalize(B: Array) -> Array:
+    """Rescale ``B`` to ``|det B| = 1`` (left as is if det B is degenerate)."""
+    _, logdet = jnp.linalg.slogdet(B)
+    scale = jnp.exp(-logdet / B.shape[0])
+    return jnp.where(jnp.isfinite(scale), B * scale, B)
+
+
+def xnes(
+    dim: int,
+    popsize: int | None = None,
+    *,
+    diagonal: bool = False,
+    renorm_every: int = 10,
+) -> Optimizer:
+    """Build an xNES optimizer.
+
+    Args:
+      dim: search-space dimension ``d``.
+      popsize: population ``lambda``; default ``4 + floor(3 ln d)`` (the paper
+        uses 300).
+      diagonal: keep ``B`` diagonal (SNES); see the module docstring.
+      renorm_every: renormalise ``det B`` to 1 every this many generations.
+
+    Returns:
+      The :class:`~ngik_jax.optimizers.base.Optimizer`. Its default params:
+      ``sigma0 = 0.4``, ``eta_mu = 1``, ``eta_sigma = eta_B =
+      (9 + 3 ln d) / (5 d sqrt d)`` (SNES rate if ``diagonal``),
+      ``sigma_min = 1e-20``, ``sigma_max = 1e4``.
+
+    Raises:
+      InvalidParameterError: for a non-positive ``dim``, ``popsize < 2`` or
+        ``renorm_every < 1``.
+    """
+    d = check_dim(dim)
+    lam = check_int(
+        "popsize", default_popsize(d) if popsize is None else popsize, minimum=2
+    )
+    renorm_every = check_int("renorm_every", renorm_every, minimum=1)
+    eta = snes_learning_rate(d) if diagonal else default_learning_rate(d)
+    weights_np = utility_weights(lam)
+
+    def default_params() -> XNESParams:
+        values = (0.4, 1.0, eta, eta, 1e-20, 1e4)
+        return XNESParams(*(jnp.asarray(v, float_dtype()) for v in values))
+
+    def init(key: Array, x0: Array, params: XNESParams) -> XNESState:
+        del key
+        x0 = jnp.asarray(x0, float_dtype())
+        return XNESState(
+            mean=x0,
+            sigma=jnp.asarray(params.sigma0, x0.dtype),
+            B=jnp.eye(d, dtype=x0.dtype),
+            z=jnp.zeros((lam, d), x0.dtype),
+            gen=jnp.zeros((), jnp.int32),
+            best_x=x0,
+            best_cost=jnp.asarray(jnp.inf, x0.dtype),
+        )
+
+    def ask(key: Array, state: XNESState, params: XNESParams):
+        del params
+        z = jax.random.normal(key, (lam, d), state.mean.dtype)
+        X = state.mean + state.sigma * z @ state.B.T
+        return X, state._replace(z=z)
+
+    def tell(X: Array, costs: Array, state: XNESState, params: XNESParams):
+        costs = sanitize_costs(costs)
+        u = rank_utilities(costs, jnp.asarray(weights_np, X.dtype))
+        g_delta, g_sigma, G_B = _natural_gradients(state.z, u)
+        mean = state.mean + params.eta_mu * state.sigma * state.B @ g_delta
+        sigma = state.sigma * jnp.exp(0.5 * params.eta_sigma * g_sigma)
+        sigma = jnp.clip(sigma, params.sigma_min, params.sigma_max)
+        if diagonal:
+            B = state.B * jnp.exp(0.5 * params.eta_B * jnp.diagonal(G_B))[None, :]
+        else:
+            B = state.B @ expm_symmetric(0.5 * params.eta_B * G_B)
+        gen = state.gen + 1
+        B = jax.lax.cond(gen % renorm_every == 0, _renormalize, lambda b: b, B)
+        best_x, best_cost = update_best(state.best_x, state.best_cost, X, costs)
+        return XNESState(mean, sigma, B, state.z, gen, best_x, best_cost)
+
+    return Optimizer(
+        name="snes" if diagonal else "xnes",
+        dim=d,
+        popsize=lam,
+        default_params=default_params,
+        init=init,
+        ask=ask,
+        tell=tell,
+        spread=lambda state: state.sigma,
+        best=lambda state: (state.best_x, state.best_cost),
+        n_new_evals=lambda state: jnp.asarray(lam, jnp.int32),
+    )
