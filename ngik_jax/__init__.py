@@ -5,9 +5,17 @@ cost terms, task functions, optimizers and the batched solver. See the README
 for an overview and ``notebooks/`` for tutorials.
 """
 
+import contextlib as _contextlib
+import io as _io
+
 from ngik_jax._cache import enable_compilation_cache
 
 enable_compilation_cache()
+
+# MJX prints a notice to stdout when its optional Warp backend is missing; the
+# library uses the JAX backend, so keep that notice out of users' output.
+with _contextlib.redirect_stdout(_io.StringIO()):
+    import mujoco.mjx  # noqa: E402,F401
 
 from ngik_jax import costs, optimizers, robots, tasks  # noqa: E402
 from ngik_jax.costs import Cost, CostValue, Term, compose  # noqa: E402
