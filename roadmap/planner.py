@@ -46,14 +46,14 @@ from .graph import (
 from .trajectory import densify, joint_limits_vector, time_parameterize
 
 __all__ = [
-    "EdgeChecker",
+    "EdgeCheckFn",
     "Plan",
     "PlanStats",
     "Planner",
     "world_key_from_arrays",
 ]
 
-EdgeChecker = Callable[[np.ndarray, np.ndarray, Hashable], np.ndarray]
+EdgeCheckFn = Callable[[np.ndarray, np.ndarray, Hashable], np.ndarray]
 """``edge_checker(qa (E, n), qb (E, n), world_key) -> bool (E,)``: True where
 the straight joint-space segment qa -> qb is collision-free in that world."""
 
@@ -177,7 +177,7 @@ class Planner:
     def __init__(
         self,
         roadmap: Roadmap,
-        edge_checker: EdgeChecker,
+        edge_checker: EdgeCheckFn,
         *,
         k_connect: int = 8,
         velocity_limits: Any = None,

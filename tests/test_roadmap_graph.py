@@ -333,16 +333,15 @@ def test_subgraph_renumbers_nodes_and_keeps_induced_edges():
     assert nx.utils.edges_equal(sub.graph.edges(), reference.edges())
 
 
-def test_importing_roadmap_imports_no_jax():
-    """roadmap's own modules never import jax (ngik_jax/__init__ is bypassed
-    here: only ngik_jax.errors is loaded, as roadmap uses nothing else)."""
+def test_host_side_modules_do_not_import_jax():
+    """The graph, its files, the planner and trajectories are host code: they
+    load maps and plan without importing jax themselves (the grower and the
+    edge checker are the device side)."""
+    import ast
+
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    code = (
-        "import sys, types\n"
-        "pkg = types.ModuleType('ngik_jax')\n"
-        f"pkg.__path__ = [{os.path.join(root, 'ngik_jax')!r}]\n"
-        "sys.modules['ngik_jax'] = pkg\n"
-        "import roadmap, roadmap.graph, roadmap.io, roadmap.planner\n"
-        "assert 'jax' not in sys.modules, 'roadmap imported jax'\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=root)
+    for name in ("graph", "io", "planner", "trajectory"):
+        tree = ast.parse(open(os.path.join(root, "roadmap", f"{name}.py")).read())
+        imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {(n.module or "").split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        assert "jax" not in imported, f"roadmap/{name}.py imports jax"

@@ -1,0 +1,295 @@
+"""Device-side validity checks of straight joint-space segments (roadmap edges).
+
+An edge of a task-relevant roadmap is the straight motor-space segment
+between two postures; it is usable in a world when every posture along it is
+collision-free (and satisfies the hard cost terms, e.g. a collision term that
+ignores a held object). :class:`EdgeChecker` samples each segment at points
+no more than ``max_step`` radians apart in every motor (the same rule as the
+planner's densification), runs :func:`ngik_jax.forward` with contacts on all
+points of all edges in ONE vmapped, jitted call, and reduces the per-point
+verdicts to one per edge on the device.
+
+Shapes are bucketed so that recompiles stay rare: the points of one call are
+padded up to the smallest of a few fixed sizes (``point_buckets``), and calls
+with more points are split into chunks of the largest size. The world is an
+argument of the compiled function: moving obstacles never recompiles.
+
+The checker provides the two adapter signatures of the host-side roadmap:
+
+* ``edge_ok(qa, qb) -> bool (E,)`` for a fixed world (what
+  :meth:`roadmap.Roadmap.connect_knn` calls), from :meth:`EdgeChecker.for_world`
+  or :meth:`EdgeChecker.edge_ok`;
+* ``edge_checker(qa, qb, world_key) -> bool (E,)`` (what
+  :class:`roadmap.Planner` calls): the checker itself; worlds are registered
+  under their key with :meth:`EdgeChecker.register` / :meth:`EdgeChecker.for_world`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Hashable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ngik_jax.costs import Cost, Term
+from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
+from ngik_jax.kinematics import forward
+from ngik_jax.world import World, default_world
+
+from .planner import world_key_from_arrays
+
+__all__ = ["EdgeChecker", "world_key", "segment_points"]
+
+
+def world_key(world: World) -> bytes:
+    """The planner's world key of a :class:`~ngik_jax.World` (its poses' bytes, float32).
+
+    Args:
+      world: the world.
+
+    Returns:
+      A 32-byte digest; equal poses give equal keys.
+    """
+    return world_key_from_arrays(np.asarray(world.mocap_pos, np.float32), np.asarray(world.mocap_quat, np.float32))
+
+
+def segment_points(qa: np.ndarray, qb: np.ndarray, max_step: float) -> np.ndarray:
+    """How many points sample each segment so no motor moves more than ``max_step``.
+
+    Args:
+      qa, qb: (E, n) segment ends.
+      max_step: largest per-motor change between consecutive points (rad), > 0.
+
+    Returns:
+      (E,) int64 point counts, both ends included (1 for a zero-length edge).
+    """
+    span = np.max(np.abs(qb - qa), axis=1) if qa.shape[1] else np.zeros(len(qa))
+    return np.ceil(span / max_step - 1e-9).astype(np.int64).clip(min=0) + 1
+
+
+def _hard_cost(cost: Cost | Term | None) -> Cost | None:
+    if cost is None:
+        return None
+    if isinstance(cost, Term):
+        cost = Cost({"edge": cost})
+    if not isinstance(cost, Cost):
+        raise InvalidParameterError(f"cost must be a ngik_jax.Cost, a Term or None, got {type(cost).__name__}")
+    hard = {n: t for n, t in cost.terms.items() if t.hard}
+    if not hard:
+        raise InvalidParameterError(
+            f"the edge checker's cost has no hard term (terms {list(cost.names)}): only hard terms are checked"
+        )
+    return Cost(hard)
+
+
+class EdgeChecker:
+    """Batched, jitted validity check of straight joint-space segments.
+
+    A point of a segment is valid when (``check_pairs``) none of the robot's
+    declared contact pairs is closer than ``margin`` (penetrating, for the
+    default 0) and (when a cost is given) every hard term of that cost is
+    zero. An edge is valid when all its sample points are.
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot`.
+      cost: None, a hard :class:`~ngik_jax.Term` (e.g. ``costs.collision(robot,
+        ignore="box")``) or a :class:`~ngik_jax.Cost`, whose hard terms are
+        checked (soft terms are ignored; a cost without hard terms is refused).
+      max_step: largest per-motor change between consecutive sample points (rad).
+      check_pairs: also require every declared pair to keep ``margin``; turn
+        it off when a hard collision term that ignores some pairs (a held
+        object) decides instead.
+      margin: distance (m) below which a declared pair counts as colliding.
+      world: the default world (``world_key=None``); default the model's.
+      point_buckets: increasing point counts that calls are padded to; the
+        largest is also the chunk size of big calls. One compile per bucket used.
+
+    Example:
+      >>> checker = EdgeChecker(robot)                        # doctest: +SKIP
+      >>> edge_ok, key = checker.for_world(world)             # doctest: +SKIP
+      >>> roadmap.connect_knn(8, edge_ok)                     # doctest: +SKIP
+      >>> Planner(roadmap, checker).plan(q, goal, world_key=key)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        robot,
+        cost: Cost | Term | None = None,
+        *,
+        max_step: float = 0.05,
+        check_pairs: bool = True,
+        margin: float = 0.0,
+        world: World | None = None,
+        point_buckets: Sequence[int] = (256, 4096),
+    ):
+        if not (isinstance(max_step, (int, float)) and math.isfinite(max_step) and max_step > 0):
+            raise InvalidParameterError(f"max_step must be a finite number > 0, got {max_step!r}")
+        if not (math.isfinite(margin) and margin >= 0):
+            raise InvalidParameterError(f"margin must be finite and >= 0, got {margin!r}")
+        buckets = sorted({int(b) for b in point_buckets})
+        if not buckets or buckets[0] < 2:
+            raise InvalidParameterError(f"point_buckets must be integers >= 2, got {point_buckets!r}")
+        self.robot = robot
+        self.hard = _hard_cost(cost)
+        if not check_pairs and self.hard is None:
+            raise InvalidParameterError("check_pairs=False needs a cost with hard terms: nothing would be checked")
+        if check_pairs and robot.npair == 0:
+            raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs to check")
+        self.max_step = float(max_step)
+        self.check_pairs = bool(check_pairs)
+        self.margin = float(margin)
+        self.point_buckets = tuple(buckets)
+        self.default_world = default_world(robot) if world is None else world
+        self._worlds: dict[Hashable, World] = {}
+        self.n_traces = 0  # compiles of the device function (one per bucket used)
+        self.n_calls = 0
+        self.n_points = 0
+        self._device = jax.jit(self._check_points)
+
+    # ------------------------------------------------------------ device side
+    def _point_ok(self, q, world, params):
+        poses = forward(self.robot, q, world, contacts=True)
+        ok = jnp.bool_(True)
+        if self.check_pairs:
+            ok = ok & jnp.all(poses.contact_dist >= self.margin)
+        if self.hard is not None:
+            ok = ok & self.hard.evaluate(poses, q, world, params).feasible
+        return ok
+
+    def _check_points(self, qa, qb, edge, alpha, real, world, params):
+        """(N_b, n) ends, (N_b,) point -> edge index, fraction, realness -> (N_b,) bool per edge slot."""
+        self.n_traces += 1  # runs while tracing only: counts compiles
+        a, b = qa[edge], qb[edge]
+        q = a + alpha[:, None] * (b - a)
+        ok = jax.vmap(lambda x: self._point_ok(x, world, params))(q) | ~real
+        bad = jax.ops.segment_sum((~ok).astype(jnp.int32), edge, num_segments=qa.shape[0])
+        return bad == 0
+
+    # ------------------------------------------------------------- host side
+    def _bucket(self, n_points: int) -> int:
+        for b in self.point_buckets:
+            if n_points <= b:
+                return b
+        return 1 << (int(n_points) - 1).bit_length()  # one edge longer than the largest bucket
+
+    def _chunks(self, counts: np.ndarray) -> list[tuple[int, int]]:
+        """Consecutive edge ranges whose point totals fit the largest bucket."""
+        cap, out, start = self.point_buckets[-1], [], 0
+        cum = np.cumsum(counts)
+        while start < len(counts):
+            base = cum[start - 1] if start else 0
+            end = int(np.searchsorted(cum, base + cap, side="right"))
+            end = max(end, start + 1)
+            out.append((start, end))
+            start = end
+        return out
+
+    def _run(self, qa: np.ndarray, qb: np.ndarray, counts: np.ndarray, world: World) -> np.ndarray:
+        total = int(counts.sum())
+        nb = self._bucket(total)  # edges have >= 1 point each: nb edge slots always suffice
+        n = self.robot.n_motors
+        A = np.zeros((nb, n), np.float32)
+        B = np.zeros((nb, n), np.float32)
+        A[: len(qa)], B[: len(qb)] = qa, qb
+        edge = np.zeros(nb, np.int32)
+        alpha = np.zeros(nb, np.float32)
+        real = np.zeros(nb, bool)
+        edge[:total] = np.repeat(np.arange(len(counts)), counts)
+        first = np.repeat(np.cumsum(counts) - counts, counts)
+        steps = np.repeat(np.maximum(counts - 1, 1), counts)
+        alpha[:total] = (np.arange(total) - first) / steps
+        real[:total] = True
+        params = self.hard.params if self.hard is not None else None
+        ok = self._device(A, B, edge, alpha, real, world, params)
+        self.n_points += total
+        return np.asarray(ok)[: len(counts)]
+
+    def check(self, qa: Any, qb: Any, world: World | None = None) -> np.ndarray:
+        """Validity of straight segments ``qa[i] -> qb[i]`` in a world.
+
+        Args:
+          qa: (E, n_motors) segment starts, radians.
+          qb: (E, n_motors) segment ends.
+          world: the world; default the checker's default world.
+
+        Returns:
+          (E,) bool, True where every sample point of the segment is valid.
+
+        Raises:
+          ShapeError: mismatched or wrong shapes.
+          InvalidParameterError: NaN or infinite postures.
+        """
+        qa, qb = self._postures(qa, "qa"), self._postures(qb, "qb")
+        if qa.shape != qb.shape:
+            raise ShapeError(f"qa and qb must have the same shape, got {qa.shape} and {qb.shape}")
+        self.n_calls += 1
+        if len(qa) == 0:
+            return np.zeros(0, bool)
+        world = self.default_world if world is None else world
+        counts = segment_points(qa, qb, self.max_step)
+        parts = [self._run(qa[s:e], qb[s:e], counts[s:e], world) for s, e in self._chunks(counts)]
+        return np.concatenate(parts)
+
+    def _postures(self, q: Any, what: str) -> np.ndarray:
+        try:
+            a = np.asarray(q, np.float64)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"{what} must be numeric") from None
+        n = self.robot.n_motors
+        if a.ndim != 2 or a.shape[1] != n:
+            raise ShapeError(f"{what} must have shape (E, {n}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidParameterError(f"{what} holds NaN or infinite values")
+        return a
+
+    # ------------------------------------------------------------- adapters
+    def register(self, world: World) -> bytes:
+        """Register a world for :meth:`__call__` and return its key (see :func:`world_key`)."""
+        key = world_key(world)
+        self._worlds[key] = world
+        return key
+
+    def for_world(self, world: World | None = None) -> tuple[Callable[[Any, Any], np.ndarray], bytes]:
+        """An ``edge_ok(qa, qb)`` bound to a world, and that world's key (registered).
+
+        Args:
+          world: the world; default the checker's default world.
+
+        Returns:
+          ``(edge_ok, key)``: ``edge_ok(qa (E, n), qb (E, n)) -> bool (E,)`` for
+          :meth:`roadmap.Roadmap.connect_knn`, and the key to pass to
+          :meth:`roadmap.Planner.plan` (``world_key=key``).
+        """
+        world = self.default_world if world is None else world
+        return self.edge_ok(world), self.register(world)
+
+    def edge_ok(self, world: World | None = None) -> Callable[[Any, Any], np.ndarray]:
+        """``edge_ok(qa, qb) -> bool (E,)`` for a fixed world (default: the checker's)."""
+        world = self.default_world if world is None else world
+        return lambda qa, qb: self.check(qa, qb, world)
+
+    def __call__(self, qa: Any, qb: Any, world_key: Hashable = None) -> np.ndarray:
+        """The planner's ``edge_checker(qa, qb, world_key) -> bool (E,)``.
+
+        Args:
+          qa, qb: (E, n_motors) segment ends.
+          world_key: a key returned by :meth:`register` / :meth:`for_world`, or
+            None for the default world.
+
+        Raises:
+          UnknownNameError: the key was never registered.
+        """
+        if world_key is None:
+            world = self.default_world
+        else:
+            try:
+                world = self._worlds[world_key]
+            except (KeyError, TypeError):
+                raise UnknownNameError(
+                    f"unknown world key {world_key!r}: register the world with checker.register(world) "
+                    f"or checker.for_world(world) ({len(self._worlds)} registered)"
+                ) from None
+        return self.check(qa, qb, world)

@@ -1,0 +1,759 @@
+"""Growing a task-relevant map: NGIK solves spread over a task space.
+
+Section IV of Stollenga et al., "Task-Relevant Roadmaps: A Framework for
+Humanoid Motion Planning", IROS 2013. A *map* covers a bounded region of a
+task space (the values ``t = g(q)`` of a task function, e.g. the left palm's
+position) with postures that each minimise the map's cost ``h``, about
+``d`` apart in task space. The map grows from its nodes: each round picks
+start nodes, and for each one NGIK minimises ``h`` plus a *map-building term*
+(:func:`map_building_term`) whose minimum lies at distance ``d`` from the
+start node's nearest neighbours in task space, starting from the start node's
+posture. A result becomes a node when its task point lies inside the bounds,
+away from every node already in the map, and it satisfies every hard
+constraint. All solves of a round run in ONE :meth:`ngik_jax.Solver.solve_batch`
+(problems x population on the device); the number of problems per round is
+fixed, so the batch shape never changes and nothing recompiles after the first
+round.
+
+Growth stops when the bounds are covered (every probe point of a grid at
+spacing ``d`` lies within ``cover_radius * d`` of a node), after a number of
+nodes or rounds, after ``patience_rounds`` rounds without growth, or on a time
+budget. Nodes are then joined to their nearest neighbours in configuration
+space through a device-side :class:`~roadmap.checker.EdgeChecker`.
+
+A build is deterministic for a seed (round ``r`` draws from
+``numpy.random.default_rng([seed, r])`` and ``fold_in(key(seed), r)``), and
+resumable: with a checkpoint path the map so far and the round index are
+written atomically every round, and ``resume=True`` continues from there to
+the same map an uninterrupted run gives.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ngik_jax.costs import Cost, Term, compose
+from ngik_jax.errors import InvalidParameterError, ShapeError
+from ngik_jax.kinematics import forward
+from ngik_jax.optimizers import make_optimizer
+from ngik_jax.solve import Problem, Solver
+from ngik_jax.tasks import TaskFn
+from ngik_jax.world import World, default_world
+
+from .checker import EdgeChecker
+from .graph import Roadmap
+from .io import load_checkpoint, roadmap_from_state, roadmap_to_state, save_checkpoint
+
+__all__ = [
+    "BUILD_TERM",
+    "MapSpec",
+    "GrowSettings",
+    "GrowStats",
+    "Grower",
+    "grow",
+    "map_building_term",
+    "map_building_params",
+    "selection_weights",
+    "select_starts",
+    "probe_points",
+]
+
+BUILD_TERM = "map_build"
+"""Name of the map-building term in the grower's cost."""
+
+_BOX_WEIGHT = 100.0  # the map-building term's stay-in-the-box part: (0.1 d outside) ~ (d off the spacing)
+_STOP_FIELDS = ("target_coverage", "max_nodes", "max_rounds", "patience_rounds", "time_budget_s")
+_EDGE_FIELDS = ("connect_k", "connect_max_length", "edge_step")
+
+
+# --------------------------------------------------------------------------- #
+# What to grow.
+# --------------------------------------------------------------------------- #
+
+
+@dataclass(frozen=True, eq=False)
+class MapSpec:
+    """One map to grow: the robot, its cost, the task function and the task-space box.
+
+    Attributes:
+      name: the map's name in the roadmap.
+      robot: the :class:`~ngik_jax.Robot` (its scene holds the world objects).
+      cost: ``h``, the composed :class:`~ngik_jax.Cost` every node minimises.
+      task: ``g``, the :class:`~ngik_jax.TaskFn` (dimension m).
+      lower, upper: (m,) the task-space box to cover.
+      spacing: ``d``, the node spacing in task space (units of the task).
+      smoothness: ``c``, weight of ``|q - q_start|`` (rad) in the map-building term.
+      build_weight: weight of the map-building term against ``h``.
+      world: the world the map is built in; default the model's.
+      start: (n_motors,) posture the first solves start from; default ``robot.home``.
+      scene: name of the robot's scene (informative).
+      description: one line about the map.
+      check_pairs: the edge checker also requires every declared contact pair
+        to be free (turn off when ``h``'s collision term ignores a held object).
+    """
+
+    name: str
+    robot: Any
+    cost: Cost
+    task: TaskFn
+    lower: Any
+    upper: Any
+    spacing: float
+    smoothness: float = 0.01
+    build_weight: float = 1.0
+    world: World | None = None
+    start: Any = None
+    scene: str = ""
+    description: str = ""
+    check_pairs: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise InvalidParameterError(f"map name must be a non-empty str, got {self.name!r}")
+        if not isinstance(self.cost, Cost):
+            raise InvalidParameterError(f"cost must be a ngik_jax.Cost, got {type(self.cost).__name__}")
+        if BUILD_TERM in self.cost.names:
+            raise InvalidParameterError(f"the term name {BUILD_TERM!r} is reserved for the map-building term")
+        if not isinstance(self.task, TaskFn):
+            raise InvalidParameterError(f"task must be a ngik_jax.TaskFn, got {type(self.task).__name__}")
+        m = self.task.dim
+        lo, hi = _vec(self.lower, m, "lower bounds"), _vec(self.upper, m, "upper bounds")
+        if np.any(lo >= hi):
+            raise InvalidParameterError(f"every lower bound must be < its upper bound, got {lo} and {hi}")
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        for what in ("spacing", "build_weight"):
+            v = getattr(self, what)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidParameterError(f"{what} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.smoothness, (int, float)) and math.isfinite(self.smoothness) and self.smoothness >= 0):
+            raise InvalidParameterError(f"smoothness must be a finite number >= 0, got {self.smoothness!r}")
+        start = self.robot.home if self.start is None else self.start
+        object.__setattr__(self, "start", self.robot.check_posture(start, batch=False).astype(np.float64))
+
+    @property
+    def task_dim(self) -> int:
+        """m, the task-space dimension."""
+        return self.task.dim
+
+    def describe(self) -> dict[str, Any]:
+        """The JSON-able description stored with the roadmap's map."""
+        return {
+            "task": dict(self.task.spec, labels=list(self.task.labels), lower=self.lower.tolist(),
+                         upper=self.upper.tolist()),
+            "cost": self.cost.describe(),
+            "smoothness": float(self.smoothness),
+            "build_weight": float(self.build_weight),
+            "scene": self.scene,
+            "description": self.description,
+        }
+
+
+def _vec(x: Any, m: int, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(x, np.float64)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{what} must be numeric") from None
+    if a.shape != (m,):
+        raise ShapeError(f"{what} must have shape ({m},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidParameterError(f"{what} must be finite")
+    return a
+
+
+# --------------------------------------------------------------------------- #
+# The map-building term.
+# --------------------------------------------------------------------------- #
+
+
+def map_building_term(task: TaskFn, *, k: int, n_motors: int, spacing: float, smoothness: float,
+                      lower: Any, upper: Any, k_repel: int = 0, weight: float = 1.0) -> Term:
+    """The cost term that places a new node at distance ``d`` from its neighbours.
+
+    For a task point ``t = g(q)``, neighbour task points ``t_i`` in ``k +
+    k_repel`` slots (the ``k`` nearest map nodes to the start node attract,
+    ``a_i = 1``; the next ``k_repel`` only repel, ``r_i = 1``; empty slots have
+    both 0), the start node's posture ``q_s`` and the box ``[lower, upper]``::
+
+        sum_i a_i ((|t - t_i| - d) / d)^2                    construction
+        + sum_i r_i max(0, (d - |t - t_i|) / d)^2            keep d from the others
+        + 100 |max(0, lower - t) + max(0, t - upper)|^2 / d^2    stay in the box
+        + c |q - q_s|                                        smoothness (rad)
+
+    The paper writes the construction part ``{d - |t - t'|}``. Taken literally
+    that is unbounded below (it rewards running away from the map); as a
+    penalty with its minimum at ``d`` the squared form is the natural reading:
+    zero exactly at distance ``d``, smooth, symmetric about it, and divided by
+    ``d`` so it is dimensionless and weighs the same at any spacing. With
+    ``k = m`` neighbours its minima are the lattice points at distance ``d``
+    from all of them (the two apexes of an equilateral triangle in 2-D). One
+    of those is often taken already; the one-sided repel part (beyond the
+    paper, ``k_repel = 0`` switches it off) steers the solve to the free one.
+    The box part only pulls solves that start near the edge (or a first solve
+    whose optimum lies outside) back inside: zero within the bounds, as much as
+    missing the spacing by ``d`` at ``0.1 d`` outside.
+
+    Args:
+      task: the map's task function ``g`` (dimension m).
+      k: number of attracting neighbour slots (>= 1).
+      n_motors: size of a posture.
+      spacing: ``d`` (> 0).
+      smoothness: ``c`` (>= 0).
+      lower, upper: (m,) the task-space box.
+      k_repel: number of repelling-only neighbour slots (>= 0).
+      weight: the term's weight.
+
+    Returns:
+      A soft :class:`~ngik_jax.Term`; its params (a dict, see
+      :func:`map_building_params`) are per-problem data.
+    """
+    if not isinstance(task, TaskFn):
+        raise InvalidParameterError(f"task must be a ngik_jax.TaskFn, got {type(task).__name__}")
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise InvalidParameterError(f"k must be an integer >= 1, got {k!r}")
+    if isinstance(k_repel, bool) or not isinstance(k_repel, (int, np.integer)) or k_repel < 0:
+        raise InvalidParameterError(f"k_repel must be an integer >= 0, got {k_repel!r}")
+    slots = k + k_repel
+    params = map_building_params(np.zeros((slots, task.dim)), np.zeros(slots), np.zeros(slots), np.zeros(n_motors),
+                                 spacing, smoothness, lower, upper)
+
+    def fn(poses, q, world, p):
+        t = task(poses, q, world)
+        dist = jnp.sqrt(jnp.sum((t - p["t"]) ** 2, axis=-1) + 1e-12)
+        attract = jnp.sum(p["attract"] * ((dist - p["d"]) / p["d"]) ** 2)
+        repel = jnp.sum(p["repel"] * jnp.maximum((p["d"] - dist) / p["d"], 0.0) ** 2)
+        out = jnp.maximum(p["lower"] - t, 0.0) + jnp.maximum(t - p["upper"], 0.0)
+        smooth = p["c"] * jnp.sqrt(jnp.sum((q - p["q0"]) ** 2) + 1e-12)
+        return attract + repel + _BOX_WEIGHT * jnp.sum(out**2) / p["d"] ** 2 + smooth
+
+    return Term(fn, params, float(weight), spec={"kind": "map_building", "k": int(k), "k_repel": int(k_repel),
+                                                 "spacing": float(spacing), "smoothness": float(smoothness)})
+
+
+def map_building_params(t_neighbours: Any, attract: Any, repel: Any, q_start: Any, spacing: float,
+                        smoothness: float, lower: Any, upper: Any) -> dict[str, np.ndarray]:
+    """Parameters of :func:`map_building_term` for one problem (NumPy float32).
+
+    Args:
+      t_neighbours: (K, m) task points in the neighbour slots.
+      attract: (K,) 1 where the slot attracts (construction part), else 0.
+      repel: (K,) 1 where the slot only repels, else 0.
+      q_start: (n_motors,) the start node's posture.
+      spacing: ``d``; smoothness: ``c``.
+      lower, upper: (m,) the task-space box.
+
+    Returns:
+      ``{"t", "attract", "repel", "q0", "d", "c", "lower", "upper"}``.
+    """
+    f = lambda x: np.asarray(x, np.float32)
+    return {"t": f(t_neighbours), "attract": f(attract), "repel": f(repel), "q0": f(q_start), "d": f(spacing),
+            "c": f(smoothness), "lower": f(lower), "upper": f(upper)}
+
+
+# --------------------------------------------------------------------------- #
+# Start-node selection and coverage.
+# --------------------------------------------------------------------------- #
+
+
+def selection_weights(successes: Any, trials: Any) -> np.ndarray:
+    """Start-node selection probabilities ``(s + 1) / (t + 2)``, normalised.
+
+    The posterior-mean success rate under a uniform prior: a fresh node gets
+    1/2, a node that keeps failing (at the robot's limits, or surrounded by the
+    map) fades towards 0 but is never excluded.
+
+    Args:
+      successes, trials: (N,) counts.
+
+    Returns:
+      (N,) probabilities summing to 1.
+    """
+    s, t = np.asarray(successes, np.float64), np.asarray(trials, np.float64)
+    w = (s + 1.0) / (t + 2.0)
+    return w / w.sum()
+
+
+def select_starts(ids: np.ndarray, successes: Any, trials: Any, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Draw ``count`` start nodes by :func:`selection_weights`.
+
+    Without replacement when there are at least ``count`` nodes (so one round
+    explores different nodes), with replacement otherwise.
+
+    Args:
+      ids: (N,) candidate node ids.
+      successes, trials: (N,) their counts.
+      count: how many to draw.
+      rng: the generator.
+
+    Returns:
+      (count,) node ids.
+    """
+    p = selection_weights(successes, trials)
+    return rng.choice(np.asarray(ids), size=count, replace=len(ids) < count, p=p)
+
+
+def probe_points(lower: np.ndarray, upper: np.ndarray, spacing: float, max_points: int = 200_000) -> np.ndarray:
+    """Probe points for the coverage test: a grid at ``spacing`` over the box.
+
+    The grid holds both bounds of every axis. When it would exceed
+    ``max_points`` (high task dimensions) a fixed pseudo-random sample of the
+    box is used instead.
+
+    Returns:
+      (P, m) float64 points.
+    """
+    counts = np.maximum(np.ceil((upper - lower) / spacing - 1e-9).astype(int), 1) + 1
+    if np.prod(counts.astype(float)) > max_points:
+        rng = np.random.default_rng(0)
+        return lower + rng.random((max_points, len(lower))) * (upper - lower)
+    axes = [np.linspace(lo, hi, c) for lo, hi, c in zip(lower, upper, counts)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(lower))
+
+
+# --------------------------------------------------------------------------- #
+# Settings and statistics.
+# --------------------------------------------------------------------------- #
+
+
+@dataclass(frozen=True)
+class GrowSettings:
+    """How to grow a map.
+
+    Solver (per problem):
+      problems_per_round: solves per round, all in one device batch (fixed: no recompile).
+      popsize: xNES population.
+      max_evals: evaluation budget per solve.
+      patience_evals: stop a solve after this many evaluations without improvement.
+      sigma0: xNES initial step size (rad).
+      eta_sigma, eta_B: xNES learning rates; 0.15 suits large populations far
+        better than the published (9 + 3 ln d) / (5 d sqrt d) = 0.0153 at d = 41.
+      noise_std: robustness noise (rad) on evaluated postures.
+
+    Acceptance:
+      k: attracting neighbours of the map-building term; None: the task dimension m (the paper).
+      k_repel: further neighbours that only repel (closer than d); None:
+        m (m + 1) (6 in 2-D: a triangular lattice's ring); 0: the paper's term.
+      min_separation: a result is rejected when a node lies within
+        ``min_separation * d`` of its task point (also between new nodes of one
+        round: the lower-cost one is kept).
+      max_cost: reject results whose cost ``h`` exceeds this; None: no limit.
+
+    Stopping:
+      target_coverage: stop when this fraction of the probe points lies within
+        ``cover_radius * d`` of a node.
+      cover_radius: see above (fraction of d).
+      max_nodes: stop at this many nodes in the map.
+      max_rounds: stop after this many rounds in all (counting resumed ones); None: no limit.
+      patience_rounds: stop after this many rounds in a row without a new node.
+      time_budget_s: stop when this much wall time has passed in this call; None: no limit.
+
+    Edges:
+      connect_k: join every node to this many nearest nodes in configuration
+        space (checked); 0: no edges.
+      connect_max_length: longest edge (rad, joint-space Euclidean); None: no limit.
+      edge_step: the edge checker's largest per-motor step between samples (rad).
+    """
+
+    problems_per_round: int = 16
+    popsize: int = 300
+    max_evals: int = 3000
+    patience_evals: int | None = 1500
+    sigma0: float = 0.4
+    eta_sigma: float = 0.15
+    eta_B: float = 0.15
+    noise_std: float = 0.0
+    k: int | None = None
+    k_repel: int | None = None
+    min_separation: float = 0.6
+    max_cost: float | None = None
+    target_coverage: float = 0.99
+    cover_radius: float = 1.0
+    max_nodes: int = 10_000
+    max_rounds: int | None = None
+    patience_rounds: int = 10
+    time_budget_s: float | None = None
+    connect_k: int = 10
+    connect_max_length: float | None = None
+    edge_step: float = 0.05
+
+    def __post_init__(self) -> None:
+        for what in ("problems_per_round", "popsize", "max_evals", "max_nodes", "patience_rounds"):
+            v = getattr(self, what)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InvalidParameterError(f"{what} must be an integer >= 1, got {v!r}")
+        if self.k_repel is not None and (isinstance(self.k_repel, bool) or not isinstance(self.k_repel, (int, np.integer))
+                                         or self.k_repel < 0):
+            raise InvalidParameterError(f"k_repel must be None or an integer >= 0, got {self.k_repel!r}")
+        for what in ("k", "max_rounds", "patience_evals"):
+            v = getattr(self, what)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
+                raise InvalidParameterError(f"{what} must be None or an integer >= 1, got {v!r}")
+        if isinstance(self.connect_k, bool) or not isinstance(self.connect_k, (int, np.integer)) or self.connect_k < 0:
+            raise InvalidParameterError(f"connect_k must be an integer >= 0, got {self.connect_k!r}")
+        for what in ("sigma0", "eta_sigma", "eta_B", "min_separation", "cover_radius", "edge_step"):
+            v = getattr(self, what)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidParameterError(f"{what} must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise InvalidParameterError(f"noise_std must be >= 0, got {self.noise_std!r}")
+        if not 0 < self.target_coverage <= 1:
+            raise InvalidParameterError(f"target_coverage must be in (0, 1], got {self.target_coverage!r}")
+        for what in ("max_cost", "time_budget_s", "connect_max_length"):
+            v = getattr(self, what)
+            if v is not None and not (isinstance(v, (int, float)) and v > 0):
+                raise InvalidParameterError(f"{what} must be None or a number > 0, got {v!r}")
+
+    def fingerprint(self) -> str:
+        """Hash of the settings that shape the grown nodes (not the stop rules, not the edges): resume checks it."""
+        d = {k: v for k, v in dataclasses.asdict(self).items() if k not in _STOP_FIELDS + _EDGE_FIELDS}
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass
+class GrowStats:
+    """What a build did.
+
+    Attributes:
+      rounds: rounds run in all (resumed ones included).
+      nodes: nodes in the map.
+      coverage: fraction of probe points within ``cover_radius * d`` of a node.
+      success_rate: new nodes per solve over all rounds.
+      solves: NGIK solves run; evals: their evaluations.
+      edges: edges added by the connection step.
+      wall_s: wall time of this call (s); solve_s, connect_s: of which solving / connecting.
+      stop_reason: ``"covered"``, ``"max_nodes"``, ``"max_rounds"``,
+        ``"no_growth"`` or ``"time_budget"``.
+      history: per round: ``{"round", "nodes", "added", "coverage", "time_s", "evals"}``.
+    """
+
+    rounds: int = 0
+    nodes: int = 0
+    coverage: float = 0.0
+    success_rate: float = 0.0
+    solves: int = 0
+    evals: int = 0
+    edges: int = 0
+    wall_s: float = 0.0
+    solve_s: float = 0.0
+    connect_s: float = 0.0
+    stop_reason: str = ""
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        """The statistics as a JSON-able dict."""
+        return dataclasses.asdict(self)
+
+
+# --------------------------------------------------------------------------- #
+# The grower.
+# --------------------------------------------------------------------------- #
+
+
+class Grower:
+    """A map spec and grow settings bound into compiled functions.
+
+    Keep the grower to grow several times (seeds, resumed builds): it holds
+    the compiled solver, the task evaluation and the edge checker.
+
+    Args:
+      spec: the :class:`MapSpec`.
+      settings: the :class:`GrowSettings` (default ones when None).
+    """
+
+    def __init__(self, spec: MapSpec, settings: GrowSettings | None = None):
+        if not isinstance(spec, MapSpec):
+            raise InvalidParameterError(f"spec must be a MapSpec, got {type(spec).__name__}")
+        settings = GrowSettings() if settings is None else settings
+        if not isinstance(settings, GrowSettings):
+            raise InvalidParameterError(f"settings must be GrowSettings, got {type(settings).__name__}")
+        self.spec, self.settings = spec, settings
+        robot, s = spec.robot, settings
+        m = spec.task_dim
+        self.k = m if s.k is None else s.k
+        self.k_repel = m * (m + 1) if s.k_repel is None else s.k_repel
+        build = map_building_term(spec.task, k=self.k, k_repel=self.k_repel, n_motors=robot.n_motors,
+                                  spacing=spec.spacing, smoothness=spec.smoothness, lower=spec.lower,
+                                  upper=spec.upper, weight=spec.build_weight)
+        self.cost = spec.cost + compose({BUILD_TERM: build})
+        opt = make_optimizer("xnes", robot.n_motors, popsize=s.popsize)
+        f32 = jnp.float32
+        oparams = opt.default_params()._replace(sigma0=f32(s.sigma0), eta_sigma=f32(s.eta_sigma), eta_B=f32(s.eta_B))
+        self.solver = Solver(robot, self.cost, opt, optimizer_params=oparams, max_evals=s.max_evals,
+                             patience_evals=s.patience_evals, noise_std=s.noise_std)
+        self.world = default_world(robot) if spec.world is None else spec.world
+        task = spec.task
+        self._task = jax.jit(jax.vmap(lambda q, w: task(forward(robot, q, w, contacts=False), q, w), in_axes=(0, None)))
+        self.probes = probe_points(spec.lower, spec.upper, spec.spacing)
+        self._shared: dict[str, EdgeChecker] = {}  # the edge checker, shared with with_stops() copies
+        P = s.problems_per_round
+        tile = lambda x: np.broadcast_to(np.asarray(x), (P,) + np.shape(x))
+        self._fixed = (
+            jax.tree_util.tree_map(tile, self.world),
+            {n: jax.tree_util.tree_map(tile, p) for n, p in spec.cost.params.items()},
+            jax.tree_util.tree_map(tile, self.cost.weights),
+        )
+
+    def with_stops(self, **stops: Any) -> Grower:
+        """A grower sharing this one's compiled functions, with other stop rules.
+
+        Args:
+          **stops: new values of ``target_coverage``, ``max_nodes``,
+            ``max_rounds``, ``patience_rounds`` or ``time_budget_s``.
+
+        Returns:
+          The new :class:`Grower` (a resumed build may use it: stop rules are
+          not part of the checkpoint's fingerprint).
+        """
+        bad = sorted(set(stops) - set(_STOP_FIELDS))
+        if bad:
+            raise InvalidParameterError(f"only the stop rules {list(_STOP_FIELDS)} can be changed, not {bad}")
+        other = copy.copy(self)
+        other.settings = dataclasses.replace(self.settings, **stops)
+        return other
+
+    @property
+    def checker(self) -> EdgeChecker:
+        """The edge checker of the map's hard terms (built on first use)."""
+        if "checker" not in self._shared:
+            has_hard = bool(self.spec.cost.hard_names)
+            self._shared["checker"] = EdgeChecker(self.spec.robot, self.spec.cost if has_hard else None,
+                                                  max_step=self.settings.edge_step,
+                                                  check_pairs=self.spec.check_pairs or not has_hard, world=self.world)
+        return self._shared["checker"]
+
+    # ----------------------------------------------------------------- rounds
+    def task_points(self, Q: Any) -> np.ndarray:
+        """Task vectors (P, m) of postures (P, n_motors) in the map's world (P = problems_per_round reuses the compile)."""
+        return np.asarray(self._task(jnp.asarray(Q, jnp.float32), self.world), np.float64)
+
+    def coverage(self, roadmap: Roadmap) -> float:
+        """Fraction of the probe points within ``cover_radius * d`` of a node of the map."""
+        T = roadmap.tasks(self.spec.name)
+        if len(T) == 0:
+            return 0.0
+        r = self.settings.cover_radius * self.spec.spacing
+        d, _ = cKDTree(T).query(self.probes, k=1, distance_upper_bound=r * (1 + 1e-9))
+        return float(np.mean(np.isfinite(d)))
+
+    def _problems(self, roadmap: Roadmap, seed: int, rnd: int) -> tuple[np.ndarray, Problem, np.ndarray]:
+        """Start postures (P, n), the batched problems, and the start node ids (P,) (-1: none)."""
+        spec, P, k = self.spec, self.settings.problems_per_round, self.k
+        slots = k + self.k_repel
+        ids = roadmap.nodes_in_map(spec.name)
+        m = spec.task_dim
+        T_nb, real = np.zeros((P, slots, m)), np.zeros((P, slots))
+        if len(ids) == 0:
+            starts = np.full(P, -1, np.int64)
+            Q0 = np.tile(spec.start, (P, 1))
+        else:
+            rng = np.random.default_rng([seed, rnd])
+            starts = select_starts(ids, roadmap.successes()[ids], roadmap.trials()[ids], P, rng)
+            Q0 = roadmap.postures()[starts]
+            task_of = lambda i: roadmap.graph.nodes[int(i)]["t"]
+            nb, _ = roadmap.nearest_task(np.asarray([task_of(i) for i in starts]), slots, map=spec.name)
+            T_nb[:, : nb.shape[1]] = np.asarray([task_of(i) for i in nb.ravel()]).reshape(P, -1, m)
+            real[:, : nb.shape[1]] = 1.0
+        first = (np.arange(slots) < k)[None]
+        build = [map_building_params(T_nb[i], real[i] * first[0], real[i] * ~first[0], Q0[i], spec.spacing,
+                                     spec.smoothness, spec.lower, spec.upper) for i in range(P)]
+        build = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *build)
+        world, params, weights = self._fixed
+        return Q0, Problem(world, {**params, BUILD_TERM: build}, weights), starts
+
+    def _accept(self, roadmap: Roadmap, res, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the round's results that become nodes (lowest cost first), and every result's cost h."""
+        spec, s = self.spec, self.settings
+        cost = np.asarray(res.cost, np.float64) - np.asarray(res.terms[BUILD_TERM], np.float64)
+        ok = np.asarray(res.feasible, bool) & np.all(np.isfinite(T), axis=1) & np.isfinite(cost)
+        ok &= np.all((T >= spec.lower) & (T <= spec.upper), axis=1)
+        if s.max_cost is not None:
+            ok &= cost <= s.max_cost
+        sep = s.min_separation * spec.spacing
+        if len(roadmap.nodes_in_map(spec.name)) and ok.any():
+            _, d = roadmap.nearest_task(T[ok], 1, map=spec.name)
+            ok[np.nonzero(ok)[0][d[:, 0] < sep]] = False
+        kept: list[int] = []
+        for i in np.nonzero(ok)[0][np.argsort(cost[ok], kind="stable")]:
+            if all(np.linalg.norm(T[i] - T[j]) >= sep for j in kept):
+                kept.append(int(i))
+        return np.asarray(kept, np.int64), cost
+
+    def step(self, roadmap: Roadmap, seed: int, rnd: int) -> tuple[int, int]:
+        """Run round ``rnd``: one batched solve, accepted results added as nodes.
+
+        Returns:
+          ``(added, evals)``.
+        """
+        spec, P = self.spec, self.settings.problems_per_round
+        Q0, problems, starts = self._problems(roadmap, seed, rnd)
+        base = jax.random.fold_in(jax.random.key(int(seed)), rnd)
+        keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(P))
+        res = self.solver.solve_batch(Q0, keys=keys, problems=problems)
+        T = self.task_points(res.q)
+        kept, cost = self._accept(roadmap, res, T)
+        room = self.settings.max_nodes - len(roadmap.nodes_in_map(spec.name))
+        kept = kept[: max(room, 0)]
+        if len(kept):
+            roadmap.add_nodes(res.q[kept].astype(np.float64), T[kept], cost[kept], map=spec.name)
+        won = set(kept.tolist())
+        for i, node in enumerate(starts.tolist()):
+            if node >= 0:
+                roadmap.record_trial(node, i in won)
+        return len(kept), int(np.sum(res.n_evals))
+
+    # ------------------------------------------------------------------ grow
+    def new_roadmap(self) -> Roadmap:
+        """An empty roadmap for the spec's robot, with the map registered."""
+        r = self.spec.robot
+        rm = Roadmap(r.motor_names, model_name=r.name, model_hash=r.model_hash)
+        self._register(rm)
+        return rm
+
+    def _register(self, rm: Roadmap) -> None:
+        if self.spec.name not in rm.map_names:
+            rm.add_map(self.spec.name, task_dim=self.spec.task_dim, spacing=self.spec.spacing,
+                       **self.spec.describe())
+        elif rm.task_dim(self.spec.name) != self.spec.task_dim:
+            raise InvalidParameterError(f"map {self.spec.name!r} of the roadmap has another task dimension")
+
+    def grow(self, *, seed: int = 0, progress: bool = False, checkpoint: str | os.PathLike | None = None,
+             resume: bool = False, roadmap: Roadmap | None = None) -> tuple[Roadmap, GrowStats]:
+        """Grow the map until a stop rule holds, then connect its nodes.
+
+        Args:
+          seed: the build's seed (same seed, same map).
+          progress: show a tqdm bar (nodes, coverage, success rate).
+          checkpoint: file written atomically after every round (the roadmap,
+            the round index, the statistics); None: no checkpoint.
+          resume: continue from ``checkpoint`` if it exists (same spec name,
+            seed and map-shaping settings required; the stop rules may change).
+          roadmap: grow into this roadmap (other maps are kept); default a new
+            one. Ignored when resuming: the checkpoint holds the roadmap.
+
+        Returns:
+          ``(roadmap, stats)``.
+
+        Raises:
+          InvalidParameterError: a checkpoint from another build.
+          RoadmapFileError: an unreadable checkpoint.
+        """
+        t_start = time.perf_counter()
+        s, spec = self.settings, self.spec
+        rm, rnd, idle, stats = self._start(seed, checkpoint, resume, roadmap)
+        bar = _progress(progress, s.max_nodes, len(rm.nodes_in_map(spec.name)), spec.name)
+        try:
+            while True:
+                stats.nodes, stats.coverage = len(rm.nodes_in_map(spec.name)), self.coverage(rm)
+                reason = self._stop(stats, rnd, idle, time.perf_counter() - t_start)
+                if reason:
+                    stats.stop_reason = reason
+                    break
+                t0 = time.perf_counter()
+                added, evals = self.step(rm, seed, rnd)
+                dt = time.perf_counter() - t0
+                rnd, idle = rnd + 1, 0 if added else idle + 1
+                stats.rounds, stats.solves, stats.evals = rnd, stats.solves + s.problems_per_round, stats.evals + evals
+                stats.solve_s += dt
+                stats.history.append({"round": rnd, "nodes": len(rm.nodes_in_map(spec.name)), "added": added,
+                                      "coverage": self.coverage(rm), "time_s": dt, "evals": evals})
+                stats.success_rate = sum(h["added"] for h in stats.history) / max(stats.solves, 1)
+                if checkpoint is not None:
+                    self._save(checkpoint, rm, seed, rnd, idle, stats)
+                if bar is not None:
+                    bar.update(added)
+                    bar.set_postfix(cov=f"{stats.history[-1]['coverage']:.2f}", succ=f"{stats.success_rate:.2f}")
+        finally:
+            if bar is not None:
+                bar.close()
+        t0 = time.perf_counter()
+        if s.connect_k > 0 and len(rm.nodes_in_map(spec.name)) > 1:
+            edge_ok, _ = self.checker.for_world(self.world)
+            stats.edges = rm.connect_knn(s.connect_k, edge_ok, s.connect_max_length, map=spec.name)
+        stats.connect_s = time.perf_counter() - t0
+        stats.wall_s = time.perf_counter() - t_start
+        return rm, stats
+
+    def _stop(self, stats: GrowStats, rnd: int, idle: int, elapsed: float) -> str:
+        s = self.settings
+        if stats.nodes and stats.coverage >= s.target_coverage:
+            return "covered"
+        if stats.nodes >= s.max_nodes:
+            return "max_nodes"
+        if s.max_rounds is not None and rnd >= s.max_rounds:
+            return "max_rounds"
+        if idle >= s.patience_rounds:
+            return "no_growth"
+        if s.time_budget_s is not None and elapsed >= s.time_budget_s:
+            return "time_budget"
+        return ""
+
+    # ------------------------------------------------------------ checkpoints
+    def _start(self, seed, checkpoint, resume, roadmap):
+        if resume and checkpoint is not None and os.path.exists(checkpoint):
+            st = load_checkpoint(checkpoint)
+            want = {"grower.map": self.spec.name, "grower.seed": int(seed),
+                    "grower.fingerprint": self.settings.fingerprint()}
+            for key, value in want.items():
+                if st.get(key) != value:
+                    raise InvalidParameterError(
+                        f"checkpoint {os.fspath(checkpoint)!r} is from another build: {key} is "
+                        f"{st.get(key)!r}, this build has {value!r}"
+                    )
+            rm = roadmap_from_state({k[len("roadmap."):]: v for k, v in st.items() if k.startswith("roadmap.")},
+                                    source=os.fspath(checkpoint))
+            rm.validate_against(self.spec.robot.name, self.spec.robot.model_hash, self.spec.robot.motor_names)
+            stats = GrowStats(**{k: v for k, v in st["grower.stats"].items()})
+            stats.edges = stats.connect_s = 0
+            return rm, int(st["grower.round"]), int(st["grower.idle"]), stats
+        rm = self.new_roadmap() if roadmap is None else roadmap
+        self._register(rm)
+        return rm, 0, 0, GrowStats()
+
+    def _save(self, path, rm: Roadmap, seed: int, rnd: int, idle: int, stats: GrowStats) -> None:
+        state: dict[str, Any] = {f"roadmap.{k}": v for k, v in roadmap_to_state(rm).items()}
+        state.update({"grower.map": self.spec.name, "grower.seed": int(seed), "grower.round": int(rnd),
+                      "grower.idle": int(idle), "grower.fingerprint": self.settings.fingerprint(),
+                      "grower.stats": stats.to_json()})
+        save_checkpoint(path, state)
+
+
+def _progress(enabled: bool, total: int, initial: int, name: str):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc=f"map {name}", unit="node")
+
+
+def grow(spec: MapSpec, settings: GrowSettings | None = None, *, seed: int = 0, progress: bool = False,
+         checkpoint: str | os.PathLike | None = None, resume: bool = False,
+         roadmap: Roadmap | None = None) -> tuple[Roadmap, GrowStats]:
+    """Grow one map (see :class:`Grower` and :meth:`Grower.grow`).
+
+    Args:
+      spec: the :class:`MapSpec` (e.g. ``roadmap.maps.MAPS["reach"]()``).
+      settings: the :class:`GrowSettings`.
+      seed, progress, checkpoint, resume, roadmap: see :meth:`Grower.grow`.
+
+    Returns:
+      ``(roadmap, stats)``.
+
+    Example:
+      >>> from roadmap import maps                              # doctest: +SKIP
+      >>> rm, stats = grow(maps.reach(), GrowSettings(max_nodes=50), seed=0, progress=True)  # doctest: +SKIP
+    """
+    return Grower(spec, settings).grow(seed=seed, progress=progress, checkpoint=checkpoint, resume=resume,
+                                       roadmap=roadmap)

@@ -1,0 +1,841 @@
+"""Pictures of roadmaps and plans: task-space maps, posture strips and GIFs.
+
+Three kinds of picture, all headless-safe and written as files:
+
+* :func:`plot_map`: one map of a roadmap in its task space (nodes coloured by
+  their cost, edges as thin lines, a planned path highlighted), a PNG drawn
+  with matplotlib's Agg canvas (pyplot and the global backend are untouched).
+* :func:`render_postures`: the robot at a few postures (e.g. a plan's
+  waypoints) as a grid of offscreen MuJoCo renders, one PNG.
+* :func:`animate`: the planned motion as an animated GIF.
+
+Rendering backend. MuJoCo's offscreen renderer needs an OpenGL context. The
+context is chosen when the first picture is rendered, not when ``mujoco`` is
+imported (so it works even when ``mujoco`` was imported without
+``MUJOCO_GL``): the backend named by ``MUJOCO_GL`` first (``egl``, ``osmesa``
+or ``glfw``), then EGL (GPU or Mesa's headless EGL), then OSMesa (software).
+If none works, the robot is drawn with matplotlib from the model's geoms
+(capsules, spheres, boxes...) at the poses MuJoCo computes, so pictures are
+always produced; :func:`render_backend` says which one is in use.
+
+Like the rest of :mod:`roadmap`, this module never imports jax: postures go
+through :meth:`Robot.qpos` (NumPy) and C MuJoCo's ``mj_forward``.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import importlib
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+# MUJOCO_GL is read when mujoco is imported; EGL only where it exists (an
+# unusable value makes the import fail).
+if "mujoco" not in sys.modules and sys.platform.startswith("linux") and ctypes.util.find_library("EGL"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import colors as mcolors  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from ngik_jax.errors import (  # noqa: E402
+    InvalidParameterError,
+    ShapeError,
+    UnknownNameError,
+    unknown_name,
+)
+
+from .graph import Roadmap  # noqa: E402
+
+__all__ = [
+    "BACKENDS",
+    "animate",
+    "plot_map",
+    "render_backend",
+    "render_frames",
+    "render_postures",
+]
+
+BACKENDS = ("auto", "mujoco", "matplotlib")
+"""Values of the ``backend`` argument: ``"auto"`` (MuJoCo's OpenGL renderer
+when a context can be made, else matplotlib), ``"mujoco"`` (fail if no GL
+context) and ``"matplotlib"`` (always the drawing of the geoms)."""
+
+_GL_NAMES = ("egl", "osmesa", "glfw")
+_QUALITIES = ("high", "fast")
+_gl_state: dict[str, Any] = {"backend": None, "errors": []}
+_PATH_COLOR = "#d62728"
+_TARGET_RGBA = (0.9, 0.1, 0.1, 0.85)
+
+
+# --------------------------------------------------------------------------- #
+# Task-space maps.
+# --------------------------------------------------------------------------- #
+
+
+def plot_map(
+    roadmap: Roadmap,
+    path: str | os.PathLike[str],
+    *,
+    map: str | None = None,
+    dims: Sequence[int] | None = None,
+    path_nodes: Sequence[int] | None = None,
+    goal: Any = None,
+    start: Any = None,
+    title: str | None = None,
+) -> Path:
+    """Draw one map of a roadmap in its task space and save it as a PNG.
+
+    Nodes are the task vectors ``t`` of the map's postures, coloured by their
+    cost (with a colour bar; logarithmic when the costs span more than two
+    decades); edges inside the map are thin grey lines; ``path_nodes`` (e.g.
+    ``plan.nodes``) is drawn as a thick red polyline from ``start`` (a circle;
+    the first path node when None) to the last path node (a square);
+    ``goal`` is a star. The task-space box the map was grown in (from its
+    description) is a dashed rectangle.
+
+    Args:
+      roadmap: the roadmap.
+      path: the PNG file to write (parent folders are created).
+      map: the map to draw; may be left out when the roadmap has one map.
+      dims: task-space coordinates to draw: two (a 2-D plot, a projection
+        when the task space has more) or three (a 3-D plot). Default:
+        ``(0, 1)`` for 1- or 2-D task spaces, ``(0, 1, 2)`` otherwise.
+      path_nodes: roadmap node ids of a path; nodes of other maps are left
+        out of the drawing.
+      goal: (m,) task-space goal point to mark, or None.
+      start: (m,) task point of the path's start posture (e.g. home, which
+        is not a node), or None.
+      title: the title; default the map's name and size.
+
+    Returns:
+      The path of the written file.
+
+    Raises:
+      UnknownNameError: no such map, or a path node id out of range.
+      InvalidParameterError: ``map`` left out with several maps; bad dims.
+      ShapeError: ``goal`` of the wrong size.
+    """
+    name = _pick_map(roadmap, map)
+    m = roadmap.task_dim(name)
+    dims = _check_dims(dims, m)
+    ids = roadmap.nodes_in_map(name)
+    pts = np.asarray(roadmap.tasks(name))
+    row = np.full(len(roadmap), -1, np.int64)
+    row[ids] = np.arange(len(ids))
+    segs = pts[row[_map_edges(roadmap, name)]] if len(ids) else np.zeros((0, 2, m))
+    route = _path_points(roadmap, path_nodes, row, pts)
+    goal_pt, start_pt = _goal_point(goal, m, "goal"), _goal_point(start, m, "start")
+    fig = Figure(figsize=(7.2, 6.0), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d" if len(dims) == 3 else None)
+    desc = roadmap.meta.maps[name]
+    box = _task_box(desc, m)
+    if box is not None and len(dims) == 2 and dims[0] != dims[1]:
+        _draw_box(ax, box, dims)
+    _draw_map(fig, ax, pts, roadmap.costs()[ids], segs, route, start_pt, goal_pt, dims,
+              equal=_is_position(desc))
+    labels = _axis_labels(desc, dims)
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    if len(dims) == 3:
+        ax.set_zlabel(labels[2])
+    ax.set_title(title or _map_title(roadmap, name, len(ids), len(segs), m, dims))
+    return _save_figure(fig, path)
+
+
+def _pick_map(roadmap: Roadmap, map: str | None) -> str:
+    if not isinstance(roadmap, Roadmap):
+        raise InvalidParameterError(
+            f"expected a roadmap.Roadmap, got {type(roadmap).__name__}"
+        )
+    names = roadmap.map_names
+    if map is not None:
+        if map not in names:
+            raise unknown_name("map", str(map), names)
+        return map
+    if len(names) == 1:
+        return names[0]
+    if not names:
+        raise InvalidParameterError("the roadmap has no map to draw")
+    raise InvalidParameterError(f"the roadmap has several maps {list(names)}: pass map=")
+
+
+def _check_dims(dims: Sequence[int] | None, m: int) -> tuple[int, ...]:
+    if dims is None:
+        return (0, 0) if m == 1 else ((0, 1) if m == 2 else (0, 1, 2))
+    out = tuple(int(d) for d in dims)
+    if len(out) not in (2, 3) or any(not 0 <= d < m for d in out):
+        raise InvalidParameterError(
+            f"dims must be 2 or 3 task coordinates in 0..{m - 1}, got {tuple(dims)}"
+        )
+    return out
+
+
+def _map_edges(roadmap: Roadmap, name: str) -> np.ndarray:
+    """(E_map, 2) node pairs of the edges inside one map."""
+    index = roadmap.map_names.index(name)
+    return roadmap.edges()[roadmap.edge_map_ids() == index]
+
+
+def _path_points(
+    roadmap: Roadmap, path_nodes: Sequence[int] | None, row: np.ndarray, pts: np.ndarray
+) -> np.ndarray | None:
+    if path_nodes is None:
+        return None
+    nodes = np.asarray(list(path_nodes), dtype=np.int64).reshape(-1)
+    bad = nodes[(nodes < 0) | (nodes >= len(roadmap))]
+    if len(bad):
+        raise UnknownNameError(
+            f"path node {int(bad[0])} is not in the roadmap (nodes 0..{len(roadmap) - 1})"
+        )
+    keep = row[nodes]
+    return pts[keep[keep >= 0]]
+
+
+def _goal_point(goal: Any, m: int, what: str) -> np.ndarray | None:
+    if goal is None:
+        return None
+    g = np.asarray(goal, dtype=np.float64).reshape(-1)
+    if g.shape != (m,):
+        raise ShapeError(f"{what} must be a task point of shape ({m},), got {np.shape(goal)}")
+    if not np.all(np.isfinite(g)):
+        raise InvalidParameterError(f"{what} holds NaN or infinite values")
+    return g
+
+
+def _cost_norm(costs: np.ndarray) -> mcolors.Normalize:
+    if len(costs) and costs.min() > 0 and costs.max() > 100 * costs.min():
+        return mcolors.LogNorm(costs.min(), costs.max())
+    lo, hi = (costs.min(), costs.max()) if len(costs) else (0.0, 1.0)
+    return mcolors.Normalize(lo, hi if hi > lo else lo + 1e-9)
+
+
+def _draw_map(fig, ax, pts, costs, segs, route, start, goal, dims, *, equal: bool) -> None:
+    """Edges, cost-coloured nodes, the path and the goal on ``ax``."""
+    d = list(dims)
+    three = len(d) == 3
+    if len(segs):
+        if three:
+            from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+            lines = Line3DCollection(segs[:, :, d], colors="0.55", linewidths=0.5, alpha=0.5)
+        else:
+            lines = LineCollection(segs[:, :, d], colors="0.55", linewidths=0.6, alpha=0.6)
+        ax.add_collection(lines)
+    size = float(np.clip(3000.0 / max(len(pts), 1), 6.0, 60.0))
+    if len(pts):
+        sc = ax.scatter(*pts[:, d].T, c=costs, cmap="viridis", norm=_cost_norm(costs),
+                        s=size, edgecolors="k", linewidths=0.3, zorder=3)
+        fig.colorbar(sc, ax=ax, label="node cost", shrink=0.85)
+    else:
+        text = ax.text2D if three else ax.text
+        text(0.5, 0.5, "empty map", ha="center", va="center", transform=ax.transAxes)
+    line = [p for p in ([start[None]] if start is not None else []) + [route] if p is not None]
+    line = np.vstack(line) if line else np.zeros((0, pts.shape[1]))
+    if len(line) > 1:
+        ax.plot(*line[:, d].T, color=_PATH_COLOR, lw=2.4, zorder=4, label="planned path")
+    if len(line):
+        ax.scatter(*line[0, d][:, None], marker="o", s=90, color="white",
+                   edgecolors=_PATH_COLOR, linewidths=2, zorder=5, label="start")
+    if route is not None and len(route):
+        ax.scatter(*route[-1, d][:, None], marker="s", s=90, color=_PATH_COLOR,
+                   edgecolors="k", zorder=5, label="goal node")
+    if goal is not None:
+        ax.scatter(*goal[d][:, None], marker="*", s=260, color="gold", edgecolors="k",
+                   zorder=6, label="goal")
+    if not three:
+        ax.grid(True, lw=0.3, alpha=0.5)
+        ax.autoscale_view()
+        if equal:
+            ax.set_aspect("equal", adjustable="datalim")
+    elif equal and len(pts) > 1:
+        extent = np.ptp(pts[:, d], axis=0)
+        ax.set_box_aspect(np.maximum(extent, 0.05 * extent.max() + 1e-9))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1 if not three else -0.02), ncols=3,
+                  fontsize=8, frameon=False)
+
+
+def _axis_labels(desc: dict[str, Any], dims: tuple[int, ...]) -> list[str]:
+    """Axis names from the map description, else ``task[i]``."""
+    task = desc.get("task", {}) if isinstance(desc, dict) else {}
+    names = None
+    for key in ("axes", "axis_names", "labels", "dim_names"):
+        v = task.get(key, desc.get(key)) if isinstance(task, dict) else desc.get(key)
+        if isinstance(v, (list, tuple)) and len(v) >= desc.get("task_dim", 0):
+            names = [str(x) for x in v]
+            break
+    unit = task.get("unit", task.get("units")) if isinstance(task, dict) else None
+    if unit is None and _is_position(desc):
+        unit = "m"
+    out = []
+    for d in dims:
+        label = names[d] if names and d < len(names) else f"task[{d}]"
+        if isinstance(unit, str):
+            label += f" ({unit})"
+        elif isinstance(unit, (list, tuple)) and d < len(unit):
+            label += f" ({unit[d]})"
+        out.append(label)
+    return out
+
+
+def _is_position(desc: dict[str, Any]) -> bool:
+    """Whether a map's task is a position (metres on every axis)."""
+    task = desc.get("task", {}) if isinstance(desc, dict) else {}
+    return isinstance(task, dict) and task.get("kind") == "position"
+
+
+def _task_box(desc: dict[str, Any], m: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The task-space box the map was grown in, when its description has it."""
+    task = desc.get("task", {}) if isinstance(desc, dict) else {}
+    try:
+        lo = np.asarray(task["lower"], np.float64)
+        hi = np.asarray(task["upper"], np.float64)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return (lo, hi) if lo.shape == hi.shape == (m,) else None
+
+
+def _draw_box(ax, box: tuple[np.ndarray, np.ndarray], dims: tuple[int, ...]) -> None:
+    """The grown region as a dashed rectangle (2-D plots only)."""
+    from matplotlib.patches import Rectangle
+
+    lo, hi = box[0][list(dims)], box[1][list(dims)]
+    ax.add_patch(Rectangle(tuple(lo), *(hi - lo), fill=False, ls="--", lw=1.0,
+                           ec="0.35", zorder=0, label="task-space bounds"))
+
+
+def _map_title(roadmap: Roadmap, name: str, n: int, e: int, m: int, dims) -> str:
+    model = roadmap.meta.model_name or "robot"
+    proj = "" if m <= len(set(dims)) else f" (projection on task dims {tuple(dims)})"
+    return f"map {name!r} of {model}: {n} nodes, {e} edges{proj}"
+
+
+def _save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, format="png")
+    return out
+
+
+# --------------------------------------------------------------------------- #
+# Robot pictures.
+# --------------------------------------------------------------------------- #
+
+
+def render_backend() -> str:
+    """The backend robot pictures use: ``"egl"``, ``"osmesa"``, ``"glfw"``
+    (MuJoCo's OpenGL renderer through that context) or ``"matplotlib"``.
+
+    The first call probes the OpenGL contexts (a second or so); the answer is
+    cached for the process.
+    """
+    if _gl_state["backend"] is None:
+        ctx = _gl_context(16, 16)
+        if ctx is not None:
+            ctx.free()
+    return _gl_state["backend"] or "matplotlib"
+
+
+def render_frames(
+    robot: Any,
+    postures: Any,
+    *,
+    world: Any = None,
+    camera: str | int = "front",
+    size: tuple[int, int] = (480, 360),
+    targets: Any = None,
+    backend: str = "auto",
+    quality: str = "high",
+) -> np.ndarray:
+    """Render the robot at each posture, as images in memory.
+
+    Args:
+      robot: a :class:`~ngik_jax.Robot`.
+      postures: (K, n_motors) motor-space postures, radians (or (n_motors,)).
+      world: a :class:`~ngik_jax.World` (mocap poses of the world objects);
+        None for the poses written in the model file.
+      camera: a camera of the model, by name (the iCub scenes have
+        ``"front"`` and ``"side"``) or id.
+      size: (width, height) of each image, pixels.
+      targets: (P, 3) points (world frame, meters) to mark with small red
+        spheres, e.g. a reach goal; or None.
+      backend: one of :data:`BACKENDS`.
+      quality: ``"high"`` (MuJoCo's shadows and reflections) or ``"fast"``
+        (without them: 3 to 10 times faster with a software OpenGL).
+
+    Returns:
+      (K, height, width, 3) uint8 RGB images.
+
+    Raises:
+      ShapeError, InvalidParameterError: bad postures, size, targets, world.
+      UnknownNameError: no such camera.
+      RuntimeError: ``backend="mujoco"`` and no OpenGL context can be made.
+    """
+    q = np.asarray(robot.check_posture(postures))
+    q = q[None] if q.ndim == 1 else q.reshape(-1, robot.n_motors)
+    width, height = _check_size(robot.mj_model, size)
+    cam = _camera_id(robot.mj_model, camera)
+    pts = _check_targets(targets)
+    if backend not in BACKENDS:
+        raise unknown_name("render backend", str(backend), BACKENDS)
+    if quality not in _QUALITIES:
+        raise unknown_name("render quality", str(quality), _QUALITIES)
+    data = mujoco.MjData(robot.mj_model)
+    _set_world(robot.mj_model, data, world)
+    draw = None if backend == "matplotlib" else _mujoco_draw(robot.mj_model, width, height, quality)
+    if draw is None and backend == "mujoco":
+        raise RuntimeError("no OpenGL context for MuJoCo rendering: " + _gl_errors())
+    draw = draw or _MplDraw(robot.mj_model, width, height)
+    frames = np.empty((len(q), height, width, 3), np.uint8)
+    try:
+        for k, qk in enumerate(q):
+            data.qpos[:] = robot.qpos(qk)
+            mujoco.mj_forward(robot.mj_model, data)
+            frames[k] = draw(data, cam, pts)
+    finally:
+        draw.close()
+    return frames
+
+
+def render_postures(
+    robot: Any,
+    postures: Any,
+    path: str | os.PathLike[str],
+    *,
+    world: Any = None,
+    camera: str | int | Sequence[str | int] = "front",
+    size: tuple[int, int] = (480, 360),
+    cols: int | None = None,
+    labels: Sequence[str] | None = None,
+    targets: Any = None,
+    backend: str = "auto",
+    quality: str = "high",
+) -> np.ndarray:
+    """Render the robot at postures along a plan as a grid of images (PNG).
+
+    Tiles run left to right, top to bottom; each gets a label (default
+    ``"k/K"``). The image is exactly ``cols * width`` by ``rows * height``
+    pixels, unused tiles of the last row left white. With several cameras
+    each camera's tiles form a block of rows, one block under the other.
+
+    Args:
+      robot: a :class:`~ngik_jax.Robot`.
+      postures: (K, n_motors) postures, radians (e.g. ``plan.waypoints``).
+      path: the PNG file to write (parent folders are created).
+      world: a :class:`~ngik_jax.World`, or None for the model's poses.
+      camera: camera name or id (``"front"``, ``"side"`` on the iCub), or a
+        list of them.
+      size: (width, height) of one tile, pixels.
+      cols: tiles per row; default ``min(K, 4)`` for one camera, K for several.
+      labels: K strings written on the tiles, or None for ``"k/K"``.
+      targets: (P, 3) world points marked with red spheres, or None.
+      backend: one of :data:`BACKENDS`.
+      quality: ``"high"`` or ``"fast"`` (see :func:`render_frames`).
+
+    Returns:
+      The grid image, (rows * height, cols * width, 3) uint8.
+
+    Raises:
+      ShapeError, InvalidParameterError, UnknownNameError: see
+      :func:`render_frames`; also wrong number of labels, cols < 1.
+    """
+    cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera]
+    k = len(np.asarray(robot.check_posture(postures)).reshape(-1, robot.n_motors))
+    if not cameras:
+        raise InvalidParameterError("camera must name at least one camera")
+    cols = (min(k, 4) if len(cameras) == 1 else k) if cols is None else int(cols)
+    if cols < 1:
+        raise InvalidParameterError(f"cols must be >= 1, got {cols}")
+    labels = [f"{i + 1}/{k}" for i in range(k)] if labels is None else [str(x) for x in labels]
+    if len(labels) != k:
+        raise InvalidParameterError(f"got {len(labels)} labels for {k} postures")
+    blocks = []
+    for cam in cameras:
+        frames = render_frames(robot, postures, world=world, camera=cam, size=size,
+                               targets=targets, backend=backend, quality=quality)
+        suffix = f"  ({cam})" if len(cameras) > 1 else ""
+        blocks.append(_grid([_label(f, text + suffix) for f, text in zip(frames, labels)], cols))
+    grid = np.concatenate(blocks, axis=0)
+    _write_png(grid, path)
+    return grid
+
+
+def animate(
+    robot: Any,
+    dense_path: Any,
+    path: str | os.PathLike[str],
+    *,
+    fps: float = 20.0,
+    world: Any = None,
+    times: Any = None,
+    camera: str | int = "front",
+    size: tuple[int, int] = (320, 240),
+    max_frames: int = 60,
+    targets: Any = None,
+    backend: str = "auto",
+    quality: str = "fast",
+) -> Path:
+    """Write the planned motion as an animated GIF (looping).
+
+    The path is subsampled to at most ``max_frames`` frames, always keeping
+    the first and the last posture. With ``times`` the frames are evenly
+    spaced in time and the GIF plays in real time (each frame lasting
+    ``duration / (frames - 1)``, at least 20 ms); otherwise they are evenly
+    spaced along the path and shown at ``fps``. With ``times`` each frame
+    shows its time stamp.
+
+    Args:
+      robot: a :class:`~ngik_jax.Robot`.
+      dense_path: (M, n_motors) postures, e.g. ``plan.path``.
+      path: the GIF file to write (parent folders are created).
+      fps: frames per second when ``times`` is None.
+      world: a :class:`~ngik_jax.World`, or None for the model's poses.
+      times: (M,) non-decreasing time stamps, seconds (``plan.times``), or None.
+      camera: camera name or id.
+      size: (width, height) of the frames, pixels.
+      max_frames: most frames in the GIF.
+      targets: (P, 3) world points marked with red spheres, or None.
+      backend: one of :data:`BACKENDS`.
+      quality: ``"fast"`` (default: no shadows) or ``"high"``.
+
+    Returns:
+      The path of the written file.
+
+    Raises:
+      ShapeError, InvalidParameterError, UnknownNameError: bad input.
+    """
+    import imageio.v3 as iio
+
+    q = np.asarray(robot.check_posture(dense_path)).reshape(-1, robot.n_motors)
+    if not (math.isfinite(fps) and fps > 0):
+        raise InvalidParameterError(f"fps must be > 0, got {fps!r}")
+    if int(max_frames) < 2:
+        raise InvalidParameterError(f"max_frames must be >= 2, got {max_frames!r}")
+    pick, frame_s = _frame_schedule(len(q), times, int(max_frames), float(fps))
+    frames = list(render_frames(robot, q[pick], world=world, camera=camera, size=size,
+                                targets=targets, backend=backend, quality=quality))
+    if times is not None:  # a clock in the corner
+        t = np.asarray(times, np.float64).reshape(-1)
+        frames = [_label(f, f"t = {t[i] - t[0]:.1f} s") for f, i in zip(frames, pick)]
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ms = max(20, int(round(1000 * frame_s)))
+    durations = [ms] * len(frames)
+    durations[-1] = max(ms, 800)  # linger on the goal posture before looping
+    iio.imwrite(out, frames, extension=".gif", duration=durations, loop=0)
+    return out
+
+
+def _frame_schedule(m: int, times: Any, max_frames: int, fps: float) -> tuple[np.ndarray, float]:
+    """Indices of the frames to show and the time each one lasts (s)."""
+    n = min(m, max_frames)
+    if times is None:
+        return np.unique(np.round(np.linspace(0, m - 1, n)).astype(np.int64)), 1.0 / fps
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if t.shape != (m,) or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise InvalidParameterError(
+            f"times must be ({m},) finite and non-decreasing, got shape {np.shape(times)}"
+        )
+    span = t[-1] - t[0]
+    if n < 2 or span <= 0:
+        return np.arange(n), 1.0 / fps
+    want = np.linspace(t[0], t[-1], n)
+    idx = np.clip(np.searchsorted(t, want), 0, m - 1)
+    idx[-1] = m - 1
+    return np.unique(idx), span / (n - 1)
+
+
+def _check_size(model: mujoco.MjModel, size: Any) -> tuple[int, int]:
+    try:
+        width, height = (int(s) for s in size)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"size must be (width, height), got {size!r}") from None
+    max_w, max_h = model.vis.global_.offwidth, model.vis.global_.offheight
+    if not (16 <= width <= max_w and 16 <= height <= max_h):
+        raise InvalidParameterError(
+            f"image size {width}x{height} must be between 16x16 and the model's "
+            f"offscreen buffer {max_w}x{max_h} (<visual><global offwidth/offheight>)"
+        )
+    return width, height
+
+
+def _camera_id(model: mujoco.MjModel, camera: str | int) -> int:
+    names = [model.camera(i).name for i in range(model.ncam)]
+    if isinstance(camera, (int, np.integer)) and not isinstance(camera, bool):
+        if 0 <= int(camera) < model.ncam:
+            return int(camera)
+        raise UnknownNameError(f"camera id {camera} out of range: the model has {model.ncam}")
+    if camera not in names:
+        raise unknown_name("camera", str(camera), names)
+    return names.index(camera)
+
+
+def _check_targets(targets: Any) -> np.ndarray:
+    if targets is None:
+        return np.zeros((0, 3))
+    p = np.asarray(targets, dtype=np.float64)
+    p = p[None] if p.ndim == 1 else p
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ShapeError(f"targets must have shape (P, 3), got {np.shape(targets)}")
+    if not np.all(np.isfinite(p)):
+        raise InvalidParameterError("targets hold NaN or infinite values")
+    return p
+
+
+def _set_world(model: mujoco.MjModel, data: mujoco.MjData, world: Any) -> None:
+    """Copy a World's mocap poses into ``data`` (None: the model's poses)."""
+    if world is None:
+        return
+    pos = np.asarray(world.mocap_pos, dtype=np.float64)
+    quat = np.asarray(world.mocap_quat, dtype=np.float64)
+    if pos.shape != (model.nmocap, 3) or quat.shape != (model.nmocap, 4):
+        raise ShapeError(
+            f"world must hold ({model.nmocap}, 3) positions and ({model.nmocap}, 4) "
+            f"quaternions, got {pos.shape} and {quat.shape}"
+        )
+    data.mocap_pos[:] = pos
+    data.mocap_quat[:] = quat
+
+
+def _gl_context(width: int, height: int):
+    """A current OpenGL context for offscreen MuJoCo rendering, or None."""
+    if _gl_state["backend"] == "matplotlib":
+        return None
+    env = os.environ.get("MUJOCO_GL", "").lower().strip()
+    order = [_gl_state["backend"]] if _gl_state["backend"] else (
+        ([env] if env in _GL_NAMES else []) + [b for b in ("egl", "osmesa") if b != env]
+    )
+    for name in order:
+        try:
+            ctx = importlib.import_module(f"mujoco.{name}").GLContext(width, height)
+            ctx.make_current()
+        except Exception as exc:  # noqa: BLE001 - any failure means "try the next one"
+            _gl_state["errors"].append(f"{name}: {type(exc).__name__}: {exc}")
+            continue
+        _gl_state["backend"] = name
+        return ctx
+    _gl_state["backend"] = "matplotlib"
+    return None
+
+
+def _mujoco_draw(model: mujoco.MjModel, width: int, height: int, quality: str):
+    """MuJoCo's renderer on a fresh GL context, or None when none works
+    (the failure is remembered: later pictures go straight to matplotlib)."""
+    ctx = _gl_context(width, height)
+    if ctx is None:
+        return None
+    try:
+        return _MujocoDraw(model, ctx, width, height, quality == "high")
+    except Exception as exc:  # noqa: BLE001 - e.g. an OpenGL too old for MuJoCo
+        ctx.free()
+        _gl_state["errors"].append(f"{_gl_state['backend']} renderer: {type(exc).__name__}: {exc}")
+        _gl_state["backend"] = "matplotlib"
+        return None
+
+
+def _gl_errors() -> str:
+    return "; ".join(_gl_state["errors"]) or "rendering disabled"
+
+
+class _MujocoDraw:
+    """MuJoCo's offscreen renderer (what ``mujoco.Renderer`` does) on a given
+    GL context; ``__call__(data, camera_id, targets) -> (H, W, 3) uint8``."""
+
+    def __init__(self, model: mujoco.MjModel, ctx, width: int, height: int, effects: bool) -> None:
+        self.model, self.ctx = model, ctx
+        self.rect = mujoco.MjrRect(0, 0, width, height)
+        self.scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 200)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = effects
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = effects
+        self.option, self.perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
+        self.rgb = np.empty((height, width, 3), np.uint8)
+
+    def __call__(self, data: mujoco.MjData, cam: int, targets: np.ndarray) -> np.ndarray:
+        self.ctx.make_current()
+        self.camera.fixedcamid = cam
+        mujoco.mjv_updateScene(self.model, data, self.option, self.perturb, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        for p in targets:
+            if self.scene.ngeom >= self.scene.maxgeom:
+                break
+            mujoco.mjv_initGeom(self.scene.geoms[self.scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                                np.array([0.02, 0, 0]), p, np.eye(3).ravel(), np.array(_TARGET_RGBA))
+            self.scene.ngeom += 1
+        mujoco.mjr_render(self.rect, self.scene, self.con)
+        mujoco.mjr_readPixels(self.rgb, None, self.rect, self.con)
+        return np.flipud(self.rgb).copy()
+
+    def close(self) -> None:
+        self.con.free()
+        self.ctx.free()
+
+
+class _MplDraw:
+    """Fallback without OpenGL: the model's visible geoms as shaded polygons
+    in a matplotlib 3-D view looking along the camera's direction."""
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
+        self.model, self.size = model, (width, height)
+        show = np.asarray(mujoco.MjvOption().geomgroup) != 0
+        self.geoms = [g for g in range(model.ngeom)
+                      if show[min(int(model.geom_group[g]), 5)] and model.geom_rgba[g, 3] > 0
+                      and int(model.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)]
+        moving = _moving_bodies(model)
+        self.robot = [i for i, g in enumerate(self.geoms) if moving[model.geom_bodyid[g]]]
+
+    def __call__(self, data: mujoco.MjData, cam: int, targets: np.ndarray) -> np.ndarray:
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+        w, h = self.size
+        fig = Figure(figsize=(w / 100, h / 100), dpi=100, facecolor="white")
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_axes((0, 0, 1, 1), projection="3d")
+        faces, colours = [], []
+        view = np.array(data.cam_xmat[cam]).reshape(3, 3)[:, 2]  # towards the camera
+        for g in self.geoms:
+            quads = _geom_quads(self.model, data, g)
+            normals = np.cross(quads[:, 1] - quads[:, 0], quads[:, 2] - quads[:, 0])
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
+            shade = 0.45 + 0.55 * np.abs(normals @ _unit(view + np.array([0, 0, 0.6])))
+            rgba = np.tile(self.model.geom_rgba[g], (len(quads), 1))
+            rgba[:, :3] *= shade[:, None]
+            faces.append(quads)
+            colours.append(rgba)
+        if faces:
+            ax.add_collection3d(Poly3DCollection(np.concatenate(faces), facecolors=np.concatenate(colours),
+                                                 edgecolors="none"))
+        if len(targets):
+            ax.scatter(*targets.T, color=_TARGET_RGBA, s=60, depthshade=False)
+        focus = [faces[i].reshape(-1, 3) for i in self.robot] or [f.reshape(-1, 3) for f in faces]
+        _frame_view(ax, np.concatenate(focus + [targets, np.zeros((0, 3))]), view,
+                    float(self.model.cam_fovy[cam]))
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[:h, :w, :3].copy()
+
+    def close(self) -> None:
+        pass
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / (np.linalg.norm(v) + 1e-12)
+
+
+def _moving_bodies(model: mujoco.MjModel) -> np.ndarray:
+    """(nbody,) bool: bodies moved by a joint (the robot's links)."""
+    moving = np.zeros(model.nbody, bool)
+    for b in range(1, model.nbody):  # parents come before their children
+        moving[b] = model.body_jntnum[b] > 0 or moving[model.body_parentid[b]]
+    return moving
+
+
+def _frame_view(ax, points: np.ndarray, view: np.ndarray, fovy: float) -> None:
+    """Equal-scale limits around ``points`` (the robot), seen from the
+    camera's direction with its field of view (degrees)."""
+    if not len(points):
+        points = np.zeros((1, 3))
+    lo, hi = points.min(0), points.max(0)
+    centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05) * 1.1
+    for set_lim, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        set_lim(c - half, c + half)
+    ax.set_box_aspect((1, 1, 1), zoom=1.25)
+    ax.set_proj_type("persp", focal_length=1 / math.tan(math.radians(max(fovy, 10.0)) / 2))
+    ax.view_init(elev=math.degrees(math.asin(np.clip(view[2], -1, 1))),
+                 azim=math.degrees(math.atan2(view[1], view[0])))
+    ax.set_axis_off()
+
+
+def _geom_quads(model: mujoco.MjModel, data: mujoco.MjData, g: int, n: int = 10) -> np.ndarray:
+    """The surface of geom ``g`` as (F, 4, 3) world-frame quads."""
+    t, s = int(model.geom_type[g]), np.array(model.geom_size[g])
+    G = mujoco.mjtGeom
+    if t == int(G.mjGEOM_BOX):
+        local = _box_quads(s)
+    elif t in (int(G.mjGEOM_SPHERE), int(G.mjGEOM_ELLIPSOID), int(G.mjGEOM_CAPSULE)):
+        radii = s[[0, 0, 0]] if t != int(G.mjGEOM_ELLIPSOID) else s
+        local = _round_quads(radii, s[1] if t == int(G.mjGEOM_CAPSULE) else 0.0, n)
+    elif t == int(G.mjGEOM_CYLINDER):
+        local = _cylinder_quads(s[0], s[1], n)
+    else:  # meshes and others: their bounding box
+        local = _box_quads(np.array(model.geom_rbound[g]) * np.ones(3) * 0.6)
+    rot = np.array(data.geom_xmat[g]).reshape(3, 3)
+    return local @ rot.T + np.array(data.geom_xpos[g])
+
+
+def _box_quads(half: np.ndarray) -> np.ndarray:
+    c = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half[:3]
+    idx = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
+    return c[np.array(idx)]
+
+
+def _round_quads(radii: np.ndarray, half_length: float, n: int) -> np.ndarray:
+    """An ellipsoid, or a capsule when ``half_length`` > 0 (axis z)."""
+    u = np.linspace(0, 2 * np.pi, n + 1)
+    v = np.concatenate([np.linspace(0, np.pi / 2, n // 2 + 1), np.linspace(np.pi / 2, np.pi, n // 2 + 1)])
+    shift = np.where(np.arange(len(v)) <= n // 2, half_length, -half_length)
+    x = radii[0] * np.outer(np.sin(v), np.cos(u))
+    y = radii[1] * np.outer(np.sin(v), np.sin(u))
+    z = radii[2] * np.outer(np.cos(v), np.ones_like(u)) + shift[:, None]
+    return _grid_quads(np.stack([x, y, z], -1))
+
+
+def _cylinder_quads(r: float, half_length: float, n: int) -> np.ndarray:
+    u = np.linspace(0, 2 * np.pi, n + 1)
+    ring = np.stack([r * np.cos(u), r * np.sin(u)], -1)
+    rows = [np.column_stack([ring * k, np.full(len(u), z)])
+            for z, k in ((half_length, 0.0), (half_length, 1.0), (-half_length, 1.0), (-half_length, 0.0))]
+    return _grid_quads(np.stack(rows))
+
+
+def _grid_quads(p: np.ndarray) -> np.ndarray:
+    """Quads of a (rows, cols, 3) parametric grid of points."""
+    return np.stack([p[:-1, :-1], p[:-1, 1:], p[1:, 1:], p[1:, :-1]], 2).reshape(-1, 4, 3)
+
+
+def _label(frame: np.ndarray, text: str) -> np.ndarray:
+    """Write ``text`` in the top-left corner of an image (white on dark)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img, "RGBA")
+    try:
+        font = ImageFont.load_default(size=max(12, frame.shape[0] // 22))
+    except TypeError:  # Pillow < 10.1 has one fixed-size default font
+        font = ImageFont.load_default()
+    box = draw.textbbox((8, 6), text, font=font)
+    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(0, 0, 0, 150))
+    draw.text((8, 6), text, fill=(255, 255, 255, 255), font=font)
+    return np.asarray(img)
+
+
+def _grid(frames: Sequence[np.ndarray], cols: int) -> np.ndarray:
+    """Tile equal-size images into rows of ``cols`` (white padding)."""
+    h, w = frames[0].shape[:2]
+    rows = math.ceil(len(frames) / cols)
+    out = np.full((rows * h, cols * w, 3), 255, np.uint8)
+    for k, f in enumerate(frames):
+        r, c = divmod(k, cols)
+        out[r * h : (r + 1) * h, c * w : (c + 1) * w] = f
+    return out
+
+
+def _write_png(image: np.ndarray, path: str | os.PathLike[str]) -> Path:
+    import imageio.v3 as iio
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(out, image, extension=".png")
+    return out
+
