@@ -10,9 +10,30 @@ geom poses of the kinematics pass. The results are validated against C MuJoCo's
 Conventions follow MuJoCo: a capsule has ``size = (radius, half_length)``
 along its local z axis; a box has half-sizes ``size[:3]``; a plane is the
 local z = 0 plane with normal +z. Distances are in meters, negative when the
-geoms penetrate. For a capsule against a box the penetrating distance is
-``min_t sdf_box(segment(t)) - radius``, the deepest point of the capsule's
-core segment, which equals MuJoCo's value when the core is not inside the box.
+geoms penetrate, and clipped above at ``max_dist``.
+
+Every pair reduces to one of three kinds, each computed exactly in closed form
+(no iterations):
+
+* ``seg_seg`` (sphere/capsule against sphere/capsule): the distance between
+  the two core segments (a sphere's is a point) minus both radii.
+* ``seg_box`` (sphere/capsule against box): ``min_t sdf_box(segment(t)) -
+  radius``, the box's signed distance at the deepest point of the capsule's
+  core segment. While the core stays outside the box this is the exact
+  capsule-box distance (MuJoCo's value, penetrating or not); when the core
+  crosses into the box, C MuJoCo's capsule-box routine reports no contact at
+  all, while this path reports the (negative) depth of the core.
+* ``seg_plane`` (sphere/capsule against plane): the lower endpoint's height
+  above the plane minus the radius.
+
+Speed: this runs for every posture of every population, batched with
+``jax.vmap``. It is written structure-of-arrays (each quantity an array over
+the pairs of one kind, with x, y and z as separate arrays), so everything is
+elementwise and XLA fuses each kind into a few vectorized loops; only the
+capsules' axes (third rotation columns) and the boxes' rotations are read;
+each kind is padded to a whole number of SIMD vectors; the output is assembled
+by one concatenation and one static permutation. ``benchmarks/throughput.py``
+measures it.
 """
 
 from __future__ import annotations
@@ -33,20 +54,37 @@ _S, _C, _B, _P = (
     int(mujoco.mjtGeom.mjGEOM_PLANE),
 )
 # Each pair is reduced to one of these kinds (geom order normalised so the
-# first geom is the "simpler" one): segment-segment covers sphere/capsule
+# first geom is the sphere or capsule): segment-segment covers sphere/capsule
 # combinations (a sphere is a segment of length 0).
 _KINDS = ("seg_seg", "seg_box", "seg_plane")
+
+# Pairs of a kind are padded to a multiple of this (repeating the kind's first
+# pair), so that XLA's CPU loops over the pair axis have no scalar remainder.
+_LANES = 16
+# A segment whose squared length (m^2) is below this is a point.
+_EPS_LEN2 = 1e-12
 
 
 class PairTable(NamedTuple):
     """Static index tables for the primitive distance path (host NumPy).
 
-    For each kind: the pair indices into the declared list, the two geom ids,
-    and the geoms' sizes.
+    Attributes:
+      npair: number of declared pairs.
+      kinds: dict kind name -> dict of (n_kind,) arrays, n_kind padded to a
+        multiple of 16: ``idx`` (the pairs' indices in the declared list),
+        ``ga``/``gb`` (geom ids, the sphere or capsule first),
+        ``half_a``/``half_b`` (half-lengths of the core segments, 0 for
+        spheres, m), ``rad_a``/``rad_b`` (radii, m; 0 for boxes and planes)
+        and ``box_b`` ((n_kind, 3) half-sizes of box geoms, m). Kinds without
+        pairs are absent; the dict's order is the order of the kinds' results
+        in the concatenation that ``perm`` indexes.
+      perm: (npair,) int32, each declared pair's position in that
+        concatenation; None when the concatenation is already in declared order.
     """
 
     npair: int
     kinds: dict
+    perm: np.ndarray | None = None
 
 
 def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) -> PairTable:
@@ -64,6 +102,7 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
     """
     groups: dict[str, list[tuple[int, int, int]]] = {k: [] for k in _KINDS}
     for i, (a, b) in enumerate(zip(geom1, geom2)):
+        a, b = int(a), int(b)
         ta, tb = int(m.geom_type[a]), int(m.geom_type[b])
         if ta in (_B, _P) and tb in (_S, _C):
             a, b, ta, tb = b, a, tb, ta
@@ -79,88 +118,139 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
     for k, rows in groups.items():
         if not rows:
             continue
+        rows = rows + [rows[0]] * (-len(rows) % _LANES)
         idx, ga, gb = (np.array(c, dtype=np.int32) for c in zip(*rows))
         kinds[k] = dict(
             idx=idx,
             ga=ga,
             gb=gb,
-            # half-length along local z for segments (0 for spheres), radius
             half_a=np.where(m.geom_type[ga] == _C, m.geom_size[ga, 1], 0.0).astype(np.float32),
             rad_a=m.geom_size[ga, 0].astype(np.float32),
             half_b=np.where(m.geom_type[gb] == _C, m.geom_size[gb, 1], 0.0).astype(np.float32),
             rad_b=np.where(m.geom_type[gb] <= _C, m.geom_size[gb, 0], 0.0).astype(np.float32),
-            box_b=m.geom_size[gb].astype(np.float32),
+            box_b=m.geom_size[gb, :3].astype(np.float32),
         )
-    return PairTable(len(geom1), kinds)
+    order = np.concatenate([g["idx"] for g in kinds.values()]) if kinds else np.zeros(0, np.int32)
+    perm = np.zeros(len(geom1), np.int32)
+    # reversed, so that a padded pair's first (real) position wins
+    perm[order[::-1]] = np.arange(len(order), dtype=np.int32)[::-1]
+    identity = len(order) == len(perm) and np.array_equal(perm, np.arange(len(perm)))
+    return PairTable(len(geom1), kinds, None if identity else perm)
 
 
-def _segment(pos, rot, half):
-    axis = rot[..., :, 2] * half[..., None]
-    return pos - axis, pos + axis
+# --------------------------------------------------------------- vector helpers
+# A vector is a tuple of three arrays (x, y, z) of the same shape.
 
 
-def _seg_seg_dist(p1, q1, p2, q2):
-    """Distance between segments [p1, q1] and [p2, q2] (batched over the first axis)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = jnp.sum(d1 * d1, -1)
-    e = jnp.sum(d2 * d2, -1)
-    f = jnp.sum(d2 * r, -1)
-    c = jnp.sum(d1 * r, -1)
-    b = jnp.sum(d1 * d2, -1)
-    eps = 1e-12
-    denom = a * e - b * b
-    s = jnp.where(denom > eps, jnp.clip((b * f - c * e) / jnp.maximum(denom, eps), 0.0, 1.0), 0.0)
-    t = (b * s + f) / jnp.maximum(e, eps)
-    # clamp t and recompute s (Ericson, Real-Time Collision Detection, 5.1.9)
-    s = jnp.where(t < 0.0, jnp.clip(-c / jnp.maximum(a, eps), 0.0, 1.0), s)
-    s = jnp.where(t > 1.0, jnp.clip((b - c) / jnp.maximum(a, eps), 0.0, 1.0), s)
-    t = jnp.clip(t, 0.0, 1.0)
-    s = jnp.where(a > eps, s, 0.0)
-    t = jnp.where(e > eps, t, 0.0)
-    # degenerate second segment: closest point on the first to p2
-    s = jnp.where((e <= eps) & (a > eps), jnp.clip(-c / jnp.maximum(a, eps), 0.0, 1.0), s)
-    c1 = p1 + d1 * s[..., None]
-    c2 = p2 + d2 * t[..., None]
-    return _norm(c1 - c2)
+def _sub(u, v):
+    return (u[0] - v[0], u[1] - v[1], u[2] - v[2])
 
 
-def _norm(v):
-    # safe norm: finite gradient at 0
-    sq = jnp.sum(v * v, -1)
-    return jnp.where(sq > 1e-20, jnp.sqrt(jnp.maximum(sq, 1e-20)), 0.0)
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
-def _box_sdf(x, half):
-    """Signed distance from local points x (..., 3) to a box of half sizes (..., 3)."""
-    q = jnp.abs(x) - half
-    outside = _norm(jnp.maximum(q, 0.0))
-    inside = jnp.minimum(jnp.max(q, -1), 0.0)
-    return outside + inside
+def _safe_sqrt(x):
+    # sqrt with a finite gradient at 0
+    return jnp.where(x > 1e-20, jnp.sqrt(jnp.maximum(x, 1e-20)), 0.0)
 
 
-def _seg_box_dist(p, q, box_pos, box_rot, half, iters: int = 24):
-    """min over the segment of the box's signed distance (golden-section search).
+def _seg_seg(p1, d1, a, p2, d2, e):
+    """Distance between segments ``p1 + s d1`` and ``p2 + t d2``, s, t in [0, 1].
 
-    The signed distance to a convex set is convex, so its restriction to a
-    segment is a convex function of the segment parameter.
+    Ericson, Real-Time Collision Detection, 5.1.9, branch-free.
+
+    Args:
+      p1, d1, p2, d2: start points and directions, tuples of three (n,) arrays (m).
+      a, e: (n,) host arrays, ``|d1|^2`` and ``|d2|^2`` (static: the geoms' lengths).
+
+    Returns:
+      (n,) distances (m).
     """
-    to_local = lambda x: jnp.einsum("...ji,...j->...i", box_rot, x - box_pos)
-    pl, ql = to_local(p), to_local(q)
-    f = lambda t: _box_sdf(pl + (ql - pl) * t[..., None], half)
-    g = 0.6180339887498949
-    lo = jnp.zeros(p.shape[:-1])
-    hi = jnp.ones(p.shape[:-1])
+    r = _sub(p1, p2)
+    b, c, f = _dot(d1, d2), _dot(d1, r), _dot(d2, r)
+    a_pt, e_pt = a <= _EPS_LEN2, e <= _EPS_LEN2
+    inv_a = np.where(a_pt, 0.0, 1.0 / np.maximum(a, _EPS_LEN2)).astype(np.float32)
+    inv_e = np.where(e_pt, 0.0, 1.0 / np.maximum(e, _EPS_LEN2)).astype(np.float32)
+    ae = (a * e).astype(np.float32)
+    denom = ae - b * b  # = ae sin^2(angle): 0 for parallel segments (and points)
+    ok = denom > 1e-7 * ae + 1e-20
+    s = jnp.where(ok, jnp.clip((b * f - c * e) / jnp.where(ok, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) * inv_e
+    s = jnp.where(t < 0.0, jnp.clip(-c * inv_a, 0.0, 1.0), s)
+    s = jnp.where(t > 1.0, jnp.clip((b - c) * inv_a, 0.0, 1.0), s)
+    t = jnp.clip(t, 0.0, 1.0)
+    if np.any(e_pt):  # second segment a point: closest point on the first to it
+        s = jnp.where(e_pt, jnp.clip(-c * inv_a, 0.0, 1.0), s)
+        t = jnp.where(e_pt, 0.0, t)
+    v = tuple(r[i] + d1[i] * s - d2[i] * t for i in range(3))
+    return _safe_sqrt(_dot(v, v))
 
-    def body(_, carry):
-        lo, hi = carry
-        m1 = hi - g * (hi - lo)
-        m2 = lo + g * (hi - lo)
-        left = f(m1) < f(m2)
-        return jnp.where(left, lo, m1), jnp.where(left, m2, hi)
 
-    lo, hi = jax.lax.fori_loop(0, iters, body, (lo, hi))
-    best = jnp.minimum(jnp.minimum(f(lo), f(hi)), jnp.minimum(f(jnp.zeros_like(lo)), f(jnp.ones_like(lo))))
-    return best
+def _outside(x, h):
+    # the part of a coordinate outside the slab [-h, h]
+    return x - jnp.clip(x, -h, h)
+
+
+def _seg_box_sdf(p, dv, h):
+    """Minimum over t in [0, 1] of a box's signed distance at ``p + t dv``.
+
+    In box coordinates. Outside the box the squared distance
+    ``D(t) = sum_i outside_i(t)^2`` is convex, piecewise quadratic and C1 in t,
+    with breakpoints where a coordinate crosses a face plane; its derivative is
+    piecewise linear and non-decreasing, so its root is bracketed exactly by
+    the breakpoints (and 0 and 1) where the derivative changes sign, and found
+    by linear interpolation. Where the segment reaches the box (``min D = 0``)
+    the result is instead the minimum of the inside distance
+    ``g(t) = max_i (|x_i(t)| - h_i)``: per axis the maximum of an increasing
+    line ``u_i = s_i x_i - h_i`` and a decreasing one ``w_i = -s_i x_i - h_i``
+    (``s_i = sign(dv_i)``), so the minimum is at t = 0, t = 1 or where some
+    ``u_i`` crosses some ``w_j``.
+
+    Args:
+      p, dv: segment start and direction in box coordinates, tuples of three (n,) arrays (m).
+      h: the box's half sizes, tuple of three (n,) host arrays (m).
+
+    Returns:
+      (n,) the minimum signed distance (m).
+    """
+    inv = tuple(1.0 / jnp.where(jnp.abs(dv[i]) > 1e-12, dv[i], 1e-12) for i in range(3))
+
+    def half_dD(t):  # D'(t) / 2
+        return sum(dv[i] * _outside(p[i] + t * dv[i], h[i]) for i in range(3))
+
+    zero, one = jnp.zeros_like(p[0]), jnp.ones_like(p[0])
+    cands = [zero, one] + [jnp.clip((sg * h[i] - p[i]) * inv[i], 0.0, 1.0) for i in range(3) for sg in (1.0, -1.0)]
+    lo, hi = zero, one
+    for t in cands:
+        g = half_dD(t)
+        lo = jnp.where(g <= 0.0, jnp.maximum(lo, t), lo)
+        hi = jnp.where(g >= 0.0, jnp.minimum(hi, t), hi)
+    glo, ghi = half_dD(lo), half_dD(hi)
+    den = ghi - glo
+    t = jnp.where(den > 0.0, lo - glo * (hi - lo) / jnp.where(den > 0.0, den, 1.0), lo)
+    t = jnp.clip(t, 0.0, 1.0)
+    o = tuple(_outside(p[i] + t * dv[i], h[i]) for i in range(3))
+    d2 = _dot(o, o)
+
+    sp = tuple(jnp.where(dv[i] >= 0.0, p[i], -p[i]) for i in range(3))
+    adv = tuple(jnp.abs(dv[i]) for i in range(3))
+
+    def inside(t):
+        return jnp.maximum(
+            jnp.maximum(jnp.abs(p[0] + t * dv[0]) - h[0], jnp.abs(p[1] + t * dv[1]) - h[1]),
+            jnp.abs(p[2] + t * dv[2]) - h[2],
+        )
+
+    gmin = jnp.minimum(inside(0.0), inside(1.0))
+    for i in range(3):
+        gmin = jnp.minimum(gmin, inside(jnp.clip(-p[i] * inv[i], 0.0, 1.0)))  # u_i = w_i
+        for j in range(i + 1, 3):
+            inv_ij = 1.0 / jnp.maximum(adv[i] + adv[j], 1e-12)
+            for a, b in ((i, j), (j, i)):  # u_a = w_b
+                tc = (h[a] - h[b] - sp[a] - sp[b]) * inv_ij
+                gmin = jnp.minimum(gmin, inside(jnp.clip(tc, 0.0, 1.0)))
+    return jnp.where(d2 > 1e-20, _safe_sqrt(d2), jnp.minimum(gmin, 0.0))
 
 
 def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
@@ -168,27 +258,53 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
 
     Args:
       table: from :func:`build_pair_table`.
-      geom_pos: (ngeom, 3) geom positions.
-      geom_rot: (ngeom, 3, 3) geom rotation matrices.
-      max_dist: distances are clipped above at this value (meters).
+      geom_pos: (ngeom, 3) geom positions (m).
+      geom_rot: (ngeom, 3, 3) geom rotation matrices (columns: the geom's axes).
+      max_dist: distances are clipped above at this value (m).
 
     Returns:
-      (npair,) signed distances (negative: penetration).
+      (npair,) signed distances (m, negative: penetration), in declared order.
     """
-    out = jnp.full((table.npair,), max_dist, dtype=geom_pos.dtype)
+    dtype = geom_pos.dtype
+    if not table.kinds:
+        return jnp.full((table.npair,), max_dist, dtype)
+    # Under vmap, gathering with constant indices puts the batch axis last and
+    # XLA then reads the gathered arrays transposed, which defeats
+    # vectorization (seg_box ran 2x slower). Indices that depend on the
+    # posture (``+ zero``, always 0: NaN * 0 converts to 0) make vmap emit a
+    # batched gather whose result is laid out batch-major.
+    zero = (geom_pos[0, 0] * 0.0).astype(jnp.int32)
+    pos = tuple(geom_pos[:, i] for i in range(3))
+    zax = tuple(geom_rot[:, i, 2] for i in range(3))
+
+    def take(x, ids):
+        return x[ids + zero]
+
+    def segment(ids, half):  # start points and directions of the core segments
+        z = tuple(take(c, ids) * half for c in zax)
+        c = tuple(take(c, ids) for c in pos)
+        return tuple(c[i] - z[i] for i in range(3)), tuple(2.0 * z[i] for i in range(3))
+
+    parts = []
     for kind, g in table.kinds.items():
-        pa, ra = geom_pos[g["ga"]], geom_rot[g["ga"]]
-        pb, rb = geom_pos[g["gb"]], geom_rot[g["gb"]]
-        a0, a1 = _segment(pa, ra, g["half_a"])
+        pa, da = segment(g["ga"], g["half_a"])
         if kind == "seg_seg":
-            b0, b1 = _segment(pb, rb, g["half_b"])
-            d = _seg_seg_dist(a0, a1, b0, b1) - g["rad_a"] - g["rad_b"]
+            pb, db = segment(g["gb"], g["half_b"])
+            a, e = (2.0 * g["half_a"]) ** 2, (2.0 * g["half_b"]) ** 2
+            d = _seg_seg(pa, da, a, pb, db, e) - (g["rad_a"] + g["rad_b"])
         elif kind == "seg_box":
-            d = _seg_box_dist(a0, a1, pb, rb, g["box_b"][:, :3]) - g["rad_a"]
-        else:  # seg_plane: plane normal is the plane's local z
-            n = rb[:, :, 2]
-            h0 = jnp.sum((a0 - pb) * n, -1)
-            h1 = jnp.sum((a1 - pb) * n, -1)
-            d = jnp.minimum(h0, h1) - g["rad_a"]
-        out = out.at[g["idx"]].set(jnp.minimum(d, max_dist))
-    return out
+            gb = g["gb"]
+            cb = tuple(take(c, gb) for c in pos)
+            axes = [[take(geom_rot[:, j, i], gb) for j in range(3)] for i in range(3)]  # axes[i]: box axis i
+            r = _sub(pa, cb)
+            pl = tuple(_dot(axes[i], r) for i in range(3))
+            dl = tuple(_dot(axes[i], da) for i in range(3))
+            d = _seg_box_sdf(pl, dl, tuple(g["box_b"][:, i] for i in range(3))) - g["rad_a"]
+        else:  # seg_plane: the plane's normal is its local z axis
+            gb = g["gb"]
+            n = tuple(take(c, gb) for c in zax)
+            h0 = _dot(_sub(pa, tuple(take(c, gb) for c in pos)), n)
+            d = h0 + jnp.minimum(_dot(da, n), 0.0) - g["rad_a"]
+        parts.append(jnp.minimum(d, max_dist))
+    out = jnp.concatenate(parts) if len(parts) > 1 else parts[0]
+    return (out if table.perm is None else out[table.perm]).astype(dtype)

@@ -121,8 +121,14 @@ def direction_angles(robot, frame: str, axis, relative_to: str) -> tasks.TaskFn:
                             "relative_to": relative_to})
 
 
-def _base(robot, *, ignore=(), home_weight: float = 1.0) -> dict[str, Term]:
-    """Home posture and collisions: the part of every map's cost."""
+def _base(robot, *, ignore=(), home_weight: float = 20.0) -> dict[str, Term]:
+    """Home posture and collisions: the part of every map's cost.
+
+    The home term is a weighted *mean* over the 41 motors (weights sum to about
+    52), so its weight of 20 makes one arm joint 1 rad off home cost about 0.4,
+    on the scale of the orientation and pointing terms; at 1 the joints the task
+    does not need (the other arm, the torso) drift freely.
+    """
     return {"home": costs.home_posture(robot, weight=home_weight), "collision": costs.collision(robot, ignore=ignore)}
 
 
