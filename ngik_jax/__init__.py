@@ -17,7 +17,7 @@ enable_compilation_cache()
 with _contextlib.redirect_stdout(_io.StringIO()):
     import mujoco.mjx  # noqa: E402,F401
 
-from ngik_jax import costs, optimizers, robots, tasks  # noqa: E402
+from ngik_jax import collection, costs, optimizers, robots, tasks  # noqa: E402
 from ngik_jax.costs import Cost, CostValue, Term, compose  # noqa: E402
 from ngik_jax.errors import (  # noqa: E402
     InvalidParameterError,
@@ -40,6 +40,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "enable_compilation_cache",
+    "collection",
     "costs",
     "tasks",
     "optimizers",

@@ -128,8 +128,11 @@ class Solver:
         self.optimizer_params = optimizer.default_params() if optimizer_params is None else optimizer_params
         self.settings = dict(max_evals=int(max_evals), patience_evals=patience_evals, sigma_tol=float(sigma_tol),
                              noise_std=float(noise_std), limit_penalty=float(limit_penalty))
-        self._lower = jnp.asarray(robot.lower, jnp.float32)
-        self._upper = jnp.asarray(robot.upper, jnp.float32)
+        # float32 limits rounded inwards, so a clipped posture never leaves the float64 limits
+        lo, hi = robot.lower.astype(np.float32), robot.upper.astype(np.float32)
+        lo = np.where(lo < robot.lower, np.nextafter(lo, np.float32(np.inf)), lo)
+        hi = np.where(hi > robot.upper, np.nextafter(hi, np.float32(-np.inf)), hi)
+        self._lower, self._upper = jnp.asarray(lo), jnp.asarray(hi)
         self._one = jax.jit(self._solve_one)
         self._many = jax.jit(jax.vmap(self._solve_one, in_axes=(0, 0, 0, None)))
         self._eval = jax.jit(jax.vmap(self._evaluate, in_axes=(0, 0)))

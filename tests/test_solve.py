@@ -1,0 +1,175 @@
+"""Tests of ngik_jax.Solver: NGIK solves, one and batched, on the toy arm and the iCub.
+
+Every Solver is built once per module (fixtures) and reused: each one jits its
+own programs, and compiles are the slow part on a small CPU.
+"""
+
+from __future__ import annotations
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+import ngik_jax as nj
+from ngik_jax import costs
+from ngik_jax.optimizers import OPTIMIZERS
+
+# Postures of the toy arm (3 hinges) whose tip positions are reachable targets.
+TOY_POSTURES = np.array([[0.4, -0.6, 0.5], [-0.7, 0.9, -0.4], [0.2, 0.3, 0.8]])
+
+
+def within_limits(robot, q) -> bool:
+    """``q`` inside the motor limits, up to float32 rounding of the limits (1e-6 rad)."""
+    q = np.asarray(q, np.float64)
+    return bool(np.all(q >= robot.lower - 1e-6) and np.all(q <= robot.upper + 1e-6))
+
+
+def site_position(robot, q, site: str) -> np.ndarray:
+    """Oracle: a site's world position at motor posture ``q``, by C MuJoCo."""
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = robot.qpos(np.asarray(q, float))
+    mujoco.mj_kinematics(m, d)
+    return d.site_xpos[m.site(site).id].copy()
+
+
+@pytest.fixture(scope="module")
+def toy_targets(toy):
+    return np.stack([site_position(toy, q, "tip") for q in TOY_POSTURES])
+
+
+@pytest.fixture(scope="module")
+def reach(toy):
+    """Toy cost: the tip to a point (m^2 x 100); the point is data."""
+    return nj.compose(reach=costs.position(toy, "tip", (0.9, 0.0, 0.5), weight=100.0))
+
+
+@pytest.fixture(scope="module")
+def toy_solver(toy, reach):
+    return nj.Solver(toy, reach, popsize=16, max_evals=2400, patience_evals=None, sigma_tol=1e-6)
+
+
+def reach_params(reach, target) -> dict:
+    return {"reach": dict(reach.params["reach"], target=np.asarray(target, np.float32))}
+
+
+def tip_error(toy, q, target) -> float:
+    return float(np.linalg.norm(site_position(toy, q, "tip") - target))
+
+
+def test_same_seed_same_result_other_seed_differs(toy_solver, reach, toy_targets):
+    p = reach_params(reach, toy_targets[0])
+    a = toy_solver.solve(np.zeros(3), seed=7, params=p)
+    b = toy_solver.solve(np.zeros(3), seed=7, params=p)
+    c = toy_solver.solve(np.zeros(3), seed=8, params=p)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.cost == b.cost and a.best_eval == b.best_eval
+    assert not np.array_equal(a.q, c.q)
+
+
+def test_batch_with_a_target_per_problem_reaches_each(toy, toy_solver, reach, toy_targets):
+    problems = toy_solver.stack([toy_solver.problem(params=reach_params(reach, t)) for t in toy_targets])
+    res = toy_solver.solve_batch(np.zeros((3, 3)), seed=1, problems=problems)
+    assert res.q.shape == (3, 3) and res.cost.shape == (3,)
+    for i, target in enumerate(toy_targets):
+        assert tip_error(toy, res.q[i], target) < 2e-3
+    # each problem went to its own target, not to a shared one
+    assert len({tuple(np.round(site_position(toy, q, "tip"), 2)) for q in res.q}) == 3
+    assert np.all(res.n_evals <= 2400) and np.all(res.best_eval <= res.n_evals)
+
+
+def test_batched_and_single_solve_agree_for_the_same_key(toy_solver, reach, toy_targets):
+    keys = jax.vmap(jax.random.key)(np.arange(3, dtype=np.uint32) + 11)
+    problems = toy_solver.stack([toy_solver.problem(params=reach_params(reach, t)) for t in toy_targets])
+    Q0 = np.zeros((3, 3))
+    batch = toy_solver.solve_batch(Q0, keys=keys, problems=problems)
+    for i in range(3):
+        one = toy_solver.solve(Q0[i], key=keys[i], params=reach_params(reach, toy_targets[i]))
+        np.testing.assert_allclose(one.q, batch.q[i], atol=1e-4)
+        np.testing.assert_allclose(one.cost, batch.cost[i], rtol=1e-3, atol=1e-7)
+
+
+def test_every_registry_optimizer_optimizes_through_the_solver(toy, reach, toy_targets):
+    p = reach_params(reach, toy_targets[2])
+    # the cost at the start q = 0, where the tip is at (0.9, 0, 0.5)
+    home_cost = 100.0 * float(np.sum((np.array([0.9, 0.0, 0.5]) - toy_targets[2]) ** 2))
+    for name in OPTIMIZERS:
+        solver = nj.Solver(toy, reach, name, popsize=16, max_evals=1600, patience_evals=None)
+        res = solver.solve(np.zeros(3), seed=0, params=p)
+        assert np.isfinite(res.cost), name
+        assert res.cost < 0.05 * home_cost, (name, float(res.cost), home_cost)
+        assert res.n_evals <= 1600, name
+        assert within_limits(toy, res.q), name
+
+
+def test_noise_changes_samples_but_reported_cost_is_noise_free(toy, reach, toy_targets):
+    p = reach_params(reach, toy_targets[1])
+    noisy = nj.Solver(toy, reach, popsize=16, max_evals=1600, patience_evals=None, noise_std=0.05)
+    res = noisy.solve(np.zeros(3), seed=3, params=p)
+    problem = noisy.problem(params=p)
+    clean_cost = float(noisy.evaluate(res.q[None], problem).total[0])
+    np.testing.assert_allclose(res.cost, clean_cost, rtol=1e-5, atol=1e-9)
+    # the best-so-far was ranked on noisy costs: its recorded (noisy) value is
+    # not the posture's noise-free cost
+    assert abs(float(res.history_cost[-1]) - clean_cost) > 1e-6
+    # the noisy run still solved the task to about the noise level
+    assert tip_error(toy, res.q, toy_targets[1]) < 0.05
+
+
+def test_nan_region_is_never_the_best_and_is_counted(toy):
+    # lower cost for larger q0, but NaN beyond q0 = 0.5: the best must stay at q0 <= 0.5
+    def slope_with_nan(poses, q, world, params):
+        return jax.numpy.where(q[0] > 0.5, jax.numpy.nan, (q[0] - 1.0) ** 2 + q[1] ** 2 + q[2] ** 2)
+
+    cost = nj.compose(slope=costs.term(slope_with_nan))
+    solver = nj.Solver(toy, cost, popsize=16, max_evals=1600, patience_evals=None)
+    res = solver.solve(np.zeros(3), seed=0)
+    assert np.isfinite(res.cost) and np.isfinite(res.history_cost).all()
+    assert res.q[0] <= 0.5
+    assert res.n_nonfinite > 0
+    assert res.cost < 0.26  # close to the boundary optimum (0.5 - 1)^2 = 0.25
+
+
+def test_bad_inputs(toy_solver):
+    with pytest.raises(nj.ShapeError):
+        toy_solver.solve(np.zeros(4))
+    with pytest.raises(nj.ShapeError):
+        toy_solver.solve_batch(np.zeros(3))
+    with pytest.raises(nj.InvalidParameterError):
+        toy_solver.solve(np.array([np.nan, 0.0, 0.0]))
+    with pytest.raises(nj.UnknownNameError):
+        toy_solver.solve(np.zeros(3), params={"no_such_term": {}})
+
+
+# ------------------------------------------------------------------ iCub
+@pytest.fixture(scope="module")
+def icub_reach():
+    """One iCub Solver: right palm to a point (data), collision-free, near home."""
+    robot = nj.robots.icub("table")
+    cost = nj.compose(
+        reach=costs.position(robot, "r_palm", (0.25, -0.15, 0.15), weight=1e4),
+        collision=costs.collision(robot, weight=30.0),
+        home=costs.home_posture(robot),
+    )
+    opt = nj.make_optimizer("xnes", robot.n_motors, popsize=200)
+    fast = opt.default_params()._replace(eta_sigma=np.float32(0.15), eta_B=np.float32(0.15))
+    solver = nj.Solver(robot, cost, opt, optimizer_params=fast, max_evals=24_000, patience_evals=None)
+    return robot, cost, solver
+
+
+def test_icub_hand_within_1cm_of_a_reachable_target_without_contacts(icub_reach):
+    robot, cost, solver = icub_reach
+    # a target the hand reaches at a collision-free posture near home: the
+    # right palm there, by C MuJoCo
+    q_goal = robot.home.copy()
+    q_goal[robot.motor("r_shoulder_pitch")] -= 0.35
+    q_goal[robot.motor("r_elbow")] -= 0.3
+    target = site_position(robot, q_goal, "r_palm")
+    assert target[2] > 0.1  # well above the table top (z = 0)
+    p = {"reach": dict(cost.params["reach"], target=target.astype(np.float32))}
+    res = solver.solve(robot.home, seed=0, params=p)
+    assert np.linalg.norm(site_position(robot, res.q, "r_palm") - target) < 0.01
+    assert bool(res.feasible) and float(res.terms["collision"]) == 0.0
+    assert within_limits(robot, res.q)
+    assert res.n_nonfinite == 0
