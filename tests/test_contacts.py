@@ -1,0 +1,188 @@
+"""The primitive contact path (``ngik_jax.contacts``) against C MuJoCo's ``mj_geomDistance``.
+
+Oracles: C MuJoCo on geoms placed at random poses (every kind of pair, both geom
+orders), the iCub table scene on random postures, and a float64 brute-force
+minimum of the box's signed distance along the capsule core where MuJoCo and
+this path differ by design (a capsule core that crosses into a box).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import ngik_jax as nj
+from ngik_jax.contacts import build_pair_table, pair_distances
+
+# Free-floating geoms (their poses are written into MjData directly); every
+# kind of pair, with boxes and planes sometimes named first.
+GEOMS_XML = """
+<mujoco>
+  <worldbody>
+    <geom name="cap_long" type="capsule" size="0.03 0.15"/>
+    <geom name="cap_short" type="capsule" size="0.05 0.02"/>
+    <geom name="cap_mid" type="capsule" size="0.02 0.08"/>
+    <geom name="ball" type="sphere" size="0.06"/>
+    <geom name="pebble" type="sphere" size="0.01"/>
+    <geom name="slab" type="box" size="0.2 0.3 0.015"/>
+    <geom name="cube" type="box" size="0.05 0.06 0.07"/>
+    <geom name="floor" type="plane" size="1 1 0.1"/>
+  </worldbody>
+  <contact>
+    <pair geom1="cap_long" geom2="cap_short"/>
+    <pair geom1="slab" geom2="cap_long"/>
+    <pair geom1="cap_long" geom2="ball"/>
+    <pair geom1="ball" geom2="pebble"/>
+    <pair geom1="cap_mid" geom2="cap_long"/>
+    <pair geom1="floor" geom2="cap_mid"/>
+    <pair geom1="cap_short" geom2="cube"/>
+    <pair geom1="pebble" geom2="slab"/>
+    <pair geom1="ball" geom2="floor"/>
+    <pair geom1="cube" geom2="ball"/>
+    <pair geom1="cap_mid" geom2="slab"/>
+    <pair geom1="cap_mid" geom2="cube"/>
+    <pair geom1="pebble" geom2="cap_short"/>
+    <pair geom1="cap_long" geom2="cube"/>
+  </contact>
+</mujoco>
+"""
+
+_CAPSULE, _SPHERE, _BOX = mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_BOX
+
+
+def _core(m, g, pos, rot):
+    """Core segment (two endpoints) and radius of a sphere or capsule."""
+    half = m.geom_size[g, 1] if m.geom_type[g] == _CAPSULE else 0.0
+    axis = rot[:, 2] * half
+    return pos - axis, pos + axis, m.geom_size[g, 0]
+
+
+def _min_box_sdf_along(p0, p1, box_pos, box_rot, half, n=20001):
+    """float64 brute force: min over the segment of the box's signed distance."""
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    x = ((p0 + t * (p1 - p0)) - box_pos) @ box_rot  # box coordinates
+    q = np.abs(x) - half
+    return np.min(np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0))
+
+
+def _random_scene(m, rng, n):
+    """n random poses of all geoms, packed in a 0.5 m cube so that many pairs touch."""
+    pos = rng.uniform(-0.25, 0.25, (n, m.ngeom, 3))
+    rot = Rotation.random(n * m.ngeom, random_state=rng).as_matrix().reshape(n, m.ngeom, 3, 3)
+    return pos, rot
+
+
+@pytest.fixture(scope="module")
+def geoms():
+    m = mujoco.MjModel.from_xml_string(GEOMS_XML)
+    table = build_pair_table(m, m.pair_geom1, m.pair_geom2)
+    fn = jax.jit(jax.vmap(lambda p, r: pair_distances(table, p, r)))
+    return m, table, fn
+
+
+def test_every_pair_kind_against_mj_geomDistance(geoms):
+    m, table, fn = geoms
+    assert set(table.kinds) == {"seg_seg", "seg_box", "seg_plane"}
+    rng = np.random.default_rng(7)
+    pos, rot = _random_scene(m, rng, 400)
+    ours = np.asarray(fn(jnp.asarray(pos, jnp.float32), jnp.asarray(rot, jnp.float32)))
+    assert ours.shape == (400, m.npair)
+    d = mujoco.MjData(m)
+    n_sep = n_pen = n_core = 0
+    for k in range(len(pos)):
+        d.geom_xpos[:] = pos[k]
+        d.geom_xmat[:] = rot[k].reshape(-1, 9)
+        for i, (a, b) in enumerate(zip(m.pair_geom1, m.pair_geom2)):
+            ref = min(mujoco.mj_geomDistance(m, d, a, b, 1.0, None), 1.0)
+            box = a if m.geom_type[a] == _BOX else b if m.geom_type[b] == _BOX else None
+            if box is not None:
+                seg = b if box == a else a
+                p0, p1, radius = _core(m, seg, pos[k, seg], rot[k, seg])
+                core = _min_box_sdf_along(p0, p1, pos[k, box], rot[k, box], m.geom_size[box])
+                assert ours[k, i] == pytest.approx(min(core - radius, 1.0), abs=1e-4)
+                if core < 0:  # the core crosses into the box: MuJoCo's depth differs by design
+                    n_core += 1
+                    continue
+            if ref >= 0:
+                n_sep += 1
+                assert ours[k, i] == pytest.approx(ref, abs=1e-4), (k, i)
+            else:
+                n_pen += 1
+                assert ours[k, i] == pytest.approx(ref, abs=1e-3), (k, i)
+    # the random scenes exercise all regimes
+    assert n_sep > 1000 and n_pen > 200 and n_core > 20
+
+
+def test_parallel_coincident_and_touching_segments(geoms):
+    """Degenerate configurations: parallel, collinear, crossing and touching cores."""
+    m, table, fn = geoms
+    ngeom = m.ngeom
+    eye = np.eye(3)
+    cases = []
+    # cap_long (id 0) and cap_mid (id 2): parallel along z, 0.1 m apart, overlapping
+    p = np.zeros((ngeom, 3)); p[:, 0] = np.arange(ngeom) * 2.0
+    r = np.tile(eye, (ngeom, 1, 1))
+    p[2] = p[0] + (0.1, 0.0, 0.05)
+    cases.append((p.copy(), r.copy(), 0.1 - 0.03 - 0.02))
+    # collinear, end to end with a 0.01 m gap between the caps
+    p[2] = p[0] + (0.0, 0.0, 0.15 + 0.03 + 0.08 + 0.02 + 0.01)
+    cases.append((p.copy(), r.copy(), 0.01))
+    # crossing cores (perpendicular, through each other's middle)
+    p[2] = p[0]
+    r[2] = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+    cases.append((p.copy(), r.copy(), -0.05))
+    P = jnp.asarray(np.stack([c[0] for c in cases]), jnp.float32)
+    R = jnp.asarray(np.stack([c[1] for c in cases]), jnp.float32)
+    i = [k for k, (a, b) in enumerate(zip(m.pair_geom1, m.pair_geom2)) if {a, b} == {0, 2}][0]
+    out = np.asarray(fn(P, R))[:, i]
+    np.testing.assert_allclose(out, [c[2] for c in cases], atol=1e-6)
+
+
+def test_gradients_are_finite_at_contact_and_parallel_cores(geoms):
+    m, table, _ = geoms
+    p = np.zeros((m.ngeom, 3)); p[:, 0] = np.arange(m.ngeom) * 2.0
+    r = np.tile(np.eye(3), (m.ngeom, 1, 1))
+    p[2] = p[0] + (0.05, 0.0, 0.0)  # parallel cores, capsules exactly touching
+    p[3] = p[0]                      # a sphere centred on a capsule's core
+    grad = jax.grad(lambda p: jnp.sum(pair_distances(table, p, jnp.asarray(r, jnp.float32))))(
+        jnp.asarray(p, jnp.float32))
+    assert np.all(np.isfinite(np.asarray(grad)))
+
+
+def test_icub_table_scene_against_mj_geomDistance():
+    """The library's own robot: all 193 declared pairs on random postures."""
+    from ngik_jax.robots import icub
+
+    robot = icub("table")
+    assert robot.contacts == "primitive"
+    rng = np.random.default_rng(3)
+    Q = robot.random_postures(rng, 16)
+    world = nj.default_world(robot)
+    P = nj.make_forward(robot)(jnp.asarray(Q, jnp.float32), world)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    d.mocap_pos[:] = np.asarray(world.mocap_pos)
+    d.mocap_quat[:] = np.asarray(world.mocap_quat)
+    radius = np.where(np.isin(m.geom_type, (_SPHERE, _CAPSULE)), m.geom_size[:, 0], 0.0)
+    radii = radius[robot.pairs.geom1] + radius[robot.pairs.geom2]
+    n_sep = n_pen = 0
+    for k, q in enumerate(Q):
+        d.qpos[:] = robot.qpos(q)
+        mujoco.mj_kinematics(m, d)
+        ref = np.minimum([mujoco.mj_geomDistance(m, d, a, b, 1.0, None)
+                          for a, b in zip(robot.pairs.geom1, robot.pairs.geom2)], 1.0)
+        ours = np.asarray(P.contact_dist[k])
+        core_inside = ours < -radii - 1e-5  # see the module docstring of ngik_jax.contacts
+        assert np.all(ours[core_inside] < 0)
+        separated = ~core_inside & (ref >= 0)
+        np.testing.assert_allclose(ours[separated], ref[separated], atol=1e-4)
+        pen = ~core_inside & (ref < 0)
+        np.testing.assert_allclose(ours[pen], ref[pen], atol=1e-3)
+        assert int(P.n_penetrating[k]) == int(np.sum(ours < 0))
+        n_sep += separated.sum()
+        n_pen += pen.sum()
+    assert n_sep > 16 * 150 and n_pen > 0
