@@ -20,9 +20,9 @@ declared pair (the same quantities as (b)), and ``mj_kinematics`` plus
 ``mj_collision`` (MuJoCo's collision pipeline, contacts within margin only), on
 one core and on all cores with a ``multiprocessing`` pool; the ratios of (b) to
 those are quoted. ``--baseline-contacts FILE`` also times (b) and (c) with
-another implementation of the contact module (for example the previous one,
-``git show HEAD~1:ngik_jax/contacts.py > old.py``), for a before/after ratio
-measured in the same run.
+another implementation of the contact module (for example the golden-section
+version, ``git show 2940c52:ngik_jax/contacts.py > old.py``), for a
+before/after ratio measured in the same run.
 
 JAX picks the device (set ``JAX_PLATFORMS=cpu`` to force the CPU); the device
 name is reported. Outputs, in ``--out`` (default ``benchmarks/results``):
