@@ -11,7 +11,7 @@ per-problem is data: changing it does not recompile.
 
 >>> import numpy as np, ngik_jax as nj                      # doctest: +SKIP
 >>> robot = nj.robots.icub("table")                        # doctest: +SKIP
->>> cost = nj.compose(home=nj.costs.home_posture(robot),
+>>> cost = nj.compose(home=nj.costs.home_posture(robot),   # doctest: +SKIP
 ...                   reach=nj.costs.position(robot, "l_palm", (0.25, 0.15, 0.1), weight=1e4))
 >>> res = nj.Solver(robot, cost).solve(robot.home, seed=0)  # doctest: +SKIP
 """
