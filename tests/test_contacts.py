@@ -155,34 +155,12 @@ def test_gradients_are_finite_at_contact_and_parallel_cores(geoms):
 
 def test_icub_table_scene_against_mj_geomDistance():
     """The library's own robot: all 193 declared pairs on random postures."""
+    from mujoco_oracle import check_against_mujoco
+
     from ngik_jax.robots import icub
 
     robot = icub("table")
     assert robot.contacts == "primitive"
-    rng = np.random.default_rng(3)
-    Q = robot.random_postures(rng, 16)
-    world = nj.default_world(robot)
-    P = nj.make_forward(robot)(jnp.asarray(Q, jnp.float32), world)
-    m = robot.mj_model
-    d = mujoco.MjData(m)
-    d.mocap_pos[:] = np.asarray(world.mocap_pos)
-    d.mocap_quat[:] = np.asarray(world.mocap_quat)
-    radius = np.where(np.isin(m.geom_type, (_SPHERE, _CAPSULE)), m.geom_size[:, 0], 0.0)
-    radii = radius[robot.pairs.geom1] + radius[robot.pairs.geom2]
-    n_sep = n_pen = 0
-    for k, q in enumerate(Q):
-        d.qpos[:] = robot.qpos(q)
-        mujoco.mj_kinematics(m, d)
-        ref = np.minimum([mujoco.mj_geomDistance(m, d, a, b, 1.0, None)
-                          for a, b in zip(robot.pairs.geom1, robot.pairs.geom2)], 1.0)
-        ours = np.asarray(P.contact_dist[k])
-        core_inside = ours < -radii - 1e-5  # see the module docstring of ngik_jax.contacts
-        assert np.all(ours[core_inside] < 0)
-        separated = ~core_inside & (ref >= 0)
-        np.testing.assert_allclose(ours[separated], ref[separated], atol=1e-4)
-        pen = ~core_inside & (ref < 0)
-        np.testing.assert_allclose(ours[pen], ref[pen], atol=1e-3)
-        assert int(P.n_penetrating[k]) == int(np.sum(ours < 0))
-        n_sep += separated.sum()
-        n_pen += pen.sum()
+    Q = robot.random_postures(np.random.default_rng(3), 16)
+    _, n_sep, n_pen = check_against_mujoco(robot, nj.make_forward(robot), Q, nj.default_world(robot))
     assert n_sep > 16 * 150 and n_pen > 0

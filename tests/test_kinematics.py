@@ -8,45 +8,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco_oracle import c_mujoco as _c_mujoco
+from mujoco_oracle import check_against_mujoco as _check_against_mujoco
 
 import ngik_jax as nj
-
-
-def _c_mujoco(robot, q, world=None):
-    m = robot.mj_model
-    d = mujoco.MjData(m)
-    d.qpos[:] = robot.qpos(q)
-    if world is not None and m.nmocap:
-        d.mocap_pos[:] = np.asarray(world.mocap_pos)
-        d.mocap_quat[:] = np.asarray(world.mocap_quat)
-    mujoco.mj_kinematics(m, d)
-    return m, d
-
-
-def _check_against_mujoco(robot, fk, Q, world):
-    P = fk(jnp.asarray(Q, jnp.float32), world)
-    m = robot.mj_model
-    radius = np.where(np.isin(m.geom_type, (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE)), m.geom_size[:, 0], 0.0)
-    radii = radius[robot.pairs.geom1] + radius[robot.pairs.geom2]
-    for i, q in enumerate(Q):
-        m, d = _c_mujoco(robot, q, world)
-        np.testing.assert_allclose(P.frame_pos[i, m.nsite:], d.xpos, atol=2e-5)
-        np.testing.assert_allclose(P.frame_rot[i, m.nsite:].reshape(-1, 9), d.xmat, atol=2e-5)
-        np.testing.assert_allclose(P.frame_pos[i, : m.nsite], d.site_xpos, atol=2e-5)
-        ref = [mujoco.mj_geomDistance(m, d, a, b, 1.0, None) for a, b in zip(robot.pairs.geom1, robot.pairs.geom2)]
-        ref, ours = np.minimum(ref, 1.0), np.asarray(P.contact_dist[i])
-        # When a capsule's core segment crosses a box (a deep penetration), C MuJoCo's
-        # capsule-box routine reports no contact at all (seen with MuJoCo 3.17: a link
-        # straight through a thin table top); there the library must report penetration.
-        core_inside = ours < -radii - 1e-5
-        assert np.all(ours[core_inside] < 0)
-        ok = ~core_inside
-        separated = ok & (ref >= 0)
-        np.testing.assert_allclose(ours[separated], ref[separated], atol=1e-4)
-        deep = ok & (ref < 0)
-        np.testing.assert_allclose(ours[deep], ref[deep], atol=1e-3)
-        assert int(P.n_penetrating[i]) == int(np.sum(ref[ok] < 0) + np.sum(core_inside))
-    return P
 
 
 def test_toy_known_pose(toy, toy_fk):
@@ -59,7 +24,7 @@ def test_toy_known_pose(toy, toy_fk):
 def test_toy_against_c_mujoco(toy, toy_fk, rng):
     Q = toy.random_postures(rng, 48)
     world = nj.move(toy, nj.default_world(toy), "ball", pos=(0.5, 0.2, 0.45))
-    P = _check_against_mujoco(toy, toy_fk, Q, world)
+    P, _, _ = _check_against_mujoco(toy, toy_fk, Q, world)
     assert np.any(np.asarray(P.n_penetrating) > 0), "random postures should hit the table sometimes"
 
 
