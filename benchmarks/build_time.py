@@ -104,6 +104,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--nodes3", type=int, default=30, help="max nodes of the 3-D map (0: skip it)")
     ap.add_argument("--spacing2", type=float, default=0.05)
     ap.add_argument("--spacing3", type=float, default=0.06)
+    ap.add_argument("--bounds2", default=None,
+                    help="x0,y0,x1,y1: task-space box of the 2-D map (m; default the reach map's 0.14,-0.02,0.40,0.30)")
     ap.add_argument("--problems", type=int, default=8, help="problems per round")
     ap.add_argument("--popsize", type=int, default=32)
     ap.add_argument("--max-evals", type=int, default=1500)
@@ -117,7 +119,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args(argv)
 
-    runs = [(maps.reach(dims=2, spacing=args.spacing2, name="reach2d"), args.nodes2)]
+    box = {} if args.bounds2 is None else dict(zip(("lower", "upper"), np.reshape([float(v) for v in args.bounds2.split(",")], (2, 2))))
+    runs = [(maps.reach(dims=2, spacing=args.spacing2, name="reach2d", **box), args.nodes2)]
     if args.nodes3 > 0:
         runs.append((maps.reach(dims=3, spacing=args.spacing3, name="reach3d"), args.nodes3))
     rows, built = [], []

@@ -140,23 +140,26 @@ def _upright(robot, side: str, weight: float) -> Term:
 
 # --------------------------------------------------------------------- maps
 def reach(*, dims: int = 2, height: float = 0.08, spacing: float = 0.03, scene: str = "table",
-          name: str = "reach") -> MapSpec:
+          name: str = "reach", lower=None, upper=None) -> MapSpec:
     """(a) Left-hand reach over the table, hand upright, gaze on the hand.
 
     Task: the left palm's (x, y) at ``height`` m above the table (``dims=2``)
-    or its (x, y, z) (``dims=3``, 0.04..0.20 m).
+    or its (x, y, z) (``dims=3``, 0.04..0.20 m). ``lower``/``upper`` replace
+    the task-space bounds (m; default x 0.14..0.40, y -0.02..0.30).
     """
     if dims not in (2, 3):
         raise InvalidParameterError(f"reach map dims must be 2 or 3, got {dims!r}")
     r = _robot(scene)
     terms = _base(r) | {"upright": _upright(r, "l", 2.0), "gaze": costs.pointing(r, "gaze", "l_palm", weight=1.0)}
-    lower, upper = [0.14, -0.02], [0.40, 0.30]
+    lo, hi = [0.14, -0.02], [0.40, 0.30]
     if dims == 2:
         terms["height"] = costs.position(r, "l_palm", (0.0, 0.0, height), mask=(0, 0, 1), weight=1e4)
         task = tasks.position(r, "l_palm", mask=(1, 1, 0))
     else:
         task = tasks.position(r, "l_palm")
-        lower, upper = lower + [0.04], upper + [0.20]
+        lo, hi = lo + [0.04], hi + [0.20]
+    lower = lo if lower is None else lower
+    upper = hi if upper is None else upper
     return MapSpec(name, r, compose(terms), task, lower, upper, spacing, smoothness=0.01, scene=scene,
                    description=f"left palm reach ({dims}-D), hand upright, gaze on the hand")
 
