@@ -17,7 +17,7 @@ enable_compilation_cache()
 with _contextlib.redirect_stdout(_io.StringIO()):
     import mujoco.mjx  # noqa: E402,F401
 
-from ngik_jax import collection, costs, optimizers, robots, tasks  # noqa: E402
+from ngik_jax import collection, costs, optimizers, robots, sharding, tasks  # noqa: E402
 from ngik_jax.costs import Cost, CostValue, Term, compose  # noqa: E402
 from ngik_jax.errors import (  # noqa: E402
     InvalidParameterError,
@@ -32,6 +32,7 @@ from ngik_jax.errors import (  # noqa: E402
 from ngik_jax.kinematics import Poses, forward, make_forward  # noqa: E402
 from ngik_jax.optimizers import OPTIMIZERS, make_optimizer, minimize  # noqa: E402
 from ngik_jax.robot import ContactPairs, Coupling, Robot, load_robot  # noqa: E402
+from ngik_jax.sharding import BatchPlacement, batch_mesh  # noqa: E402
 from ngik_jax.solve import Problem, SolveResult, Solver, solve  # noqa: E402
 from ngik_jax.tasks import TaskFn  # noqa: E402
 from ngik_jax.world import World, default_world, move  # noqa: E402
@@ -45,6 +46,9 @@ __all__ = [
     "tasks",
     "optimizers",
     "robots",
+    "sharding",
+    "BatchPlacement",
+    "batch_mesh",
     "OPTIMIZERS",
     "make_optimizer",
     "minimize",

@@ -29,6 +29,7 @@ from ngik_jax.costs import Cost
 from ngik_jax.errors import InvalidParameterError, ShapeError
 from ngik_jax.kinematics import forward
 from ngik_jax.optimizers import Optimizer, make_optimizer, minimize, stop_reason_name
+from ngik_jax.sharding import BatchPlacement
 from ngik_jax.world import World, default_world
 
 __all__ = ["Problem", "SolveResult", "Solver", "solve"]
@@ -98,6 +99,12 @@ class Solver:
       sigma_tol: stop when the search spread falls below this.
       noise_std: robustness noise (rad) on evaluated postures (paper, sec. III).
       limit_penalty: weight of the squared excursion beyond the motor limits.
+      devices: where batched solves and evaluations run: ``"auto"`` (every
+        device ``jax.devices()`` lists: all local GPUs, or all hosts' after
+        :func:`jax.distributed.initialize`), a count, a list of devices or a
+        one-axis mesh (see :mod:`ngik_jax.sharding`). A batch is split along
+        its problem axis (padded to a multiple of the device count); the
+        results do not depend on the number of devices.
     """
 
     def __init__(
@@ -113,6 +120,7 @@ class Solver:
         sigma_tol: float = 1e-4,
         noise_std: float = 0.0,
         limit_penalty: float = 1e3,
+        devices: Any = "auto",
     ):
         if not isinstance(cost, Cost):
             raise InvalidParameterError(f"cost must be a ngik_jax.Cost (see ngik_jax.compose), got {type(cost).__name__}")
@@ -133,9 +141,10 @@ class Solver:
         lo = np.where(lo < robot.lower, np.nextafter(lo, np.float32(np.inf)), lo)
         hi = np.where(hi > robot.upper, np.nextafter(hi, np.float32(-np.inf)), hi)
         self._lower, self._upper = jnp.asarray(lo), jnp.asarray(hi)
+        self.placement = BatchPlacement(devices)
         self._one = jax.jit(self._solve_one)
         self._many = jax.jit(jax.vmap(self._solve_one, in_axes=(0, 0, 0, None)))
-        self._eval = jax.jit(jax.vmap(self._evaluate, in_axes=(0, 0)))
+        self._eval = jax.jit(jax.vmap(self._evaluate, in_axes=(0, None)))
 
     # ------------------------------------------------------------ device side
     def _evaluate(self, q, problem: Problem):
@@ -212,7 +221,9 @@ class Solver:
         lead = {np.shape(x)[0] for x in jax.tree_util.tree_leaves(problems)}
         if lead != {n}:
             raise ShapeError(f"every leaf of problems needs a leading axis of {n} (the batch), got {sorted(lead)}")
-        res, value = self._many(Q0, keys, problems, self.optimizer_params)
+        place = self.placement
+        args = place.put((Q0, keys, problems), n) + (place.replicate(self.optimizer_params),)
+        res, value = place.gather(self._many(*args), n)
         return _to_numpy(res, value)
 
     @staticmethod
@@ -223,11 +234,14 @@ class Solver:
         return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *problems)
 
     def evaluate(self, Q: Any, problem: Problem | None = None):
-        """Costs of postures ``Q`` (B, n_motors) in one problem: a batched :class:`~ngik_jax.CostValue` (NumPy)."""
-        Q = jnp.asarray(self.robot.check_posture(Q), jnp.float32).reshape(-1, self.robot.n_motors)
+        """Costs of postures ``Q`` (B, n_motors) in one problem: a batched :class:`~ngik_jax.CostValue` (NumPy).
+
+        The batch is split over the solver's devices like :meth:`solve_batch`.
+        """
+        Q = np.asarray(self.robot.check_posture(Q), np.float32).reshape(-1, self.robot.n_motors)
         problem = self.problem() if problem is None else problem
-        batched = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (Q.shape[0],) + jnp.shape(x)), problem)
-        return jax.tree_util.tree_map(np.asarray, self._eval(Q, batched))
+        place, n = self.placement, Q.shape[0]
+        return place.gather(self._eval(place.put(Q, n), place.replicate(problem)), n)
 
 
 def _to_numpy(res, value) -> SolveResult:

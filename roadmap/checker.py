@@ -37,6 +37,7 @@ import numpy as np
 from ngik_jax.costs import Cost, Term
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
 from ngik_jax.kinematics import forward
+from ngik_jax.sharding import BatchPlacement
 from ngik_jax.world import World, default_world
 
 from .planner import world_key_from_arrays
@@ -106,6 +107,9 @@ class EdgeChecker:
       world: the default world (``world_key=None``); default the model's.
       point_buckets: increasing point counts that calls are padded to; the
         largest is also the chunk size of big calls. One compile per bucket used.
+      devices: where the sample points are evaluated (see
+        :mod:`ngik_jax.sharding`): the points of a call are split over the
+        devices, the answer is the same on any number of them.
 
     Example:
       >>> checker = EdgeChecker(robot)                        # doctest: +SKIP
@@ -124,6 +128,7 @@ class EdgeChecker:
         margin: float = 0.0,
         world: World | None = None,
         point_buckets: Sequence[int] = (256, 4096),
+        devices: Any = "auto",
     ):
         if not (isinstance(max_step, (int, float)) and math.isfinite(max_step) and max_step > 0):
             raise InvalidParameterError(f"max_step must be a finite number > 0, got {max_step!r}")
@@ -147,6 +152,7 @@ class EdgeChecker:
         self.n_traces = 0  # compiles of the device function (one per bucket used)
         self.n_calls = 0
         self.n_points = 0
+        self.placement = BatchPlacement(devices)
         self._device = jax.jit(self._check_points)
 
     # ------------------------------------------------------------ device side
@@ -203,9 +209,11 @@ class EdgeChecker:
         alpha[:total] = (np.arange(total) - first) / steps
         real[:total] = True
         params = self.hard.params if self.hard is not None else None
-        ok = self._device(A, B, edge, alpha, real, world, params)
+        place = self.placement
+        shared = place.replicate((A, B, world, params))
+        ok = self._device(*shared[:2], *place.put((edge, alpha, real), nb), *shared[2:])
         self.n_points += total
-        return np.asarray(ok)[: len(counts)]
+        return place.gather(ok, len(counts))
 
     def check(self, qa: Any, qb: Any, world: World | None = None) -> np.ndarray:
         """Validity of straight segments ``qa[i] -> qb[i]`` in a world.

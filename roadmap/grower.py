@@ -471,9 +471,15 @@ class Grower:
     Args:
       spec: the :class:`MapSpec`.
       settings: the :class:`GrowSettings` (default ones when None).
+      devices: where each round's batched solve and the edge checks run:
+        ``"auto"`` (all devices), a count, a list of devices or a mesh (see
+        :mod:`ngik_jax.sharding`). The map does not depend on it: the same
+        seed gives the same map on 1 or N devices, and a checkpoint written
+        on one resumes on the other. Keep ``problems_per_round`` a multiple
+        of the device count (a batch is padded up to one).
     """
 
-    def __init__(self, spec: MapSpec, settings: GrowSettings | None = None):
+    def __init__(self, spec: MapSpec, settings: GrowSettings | None = None, *, devices: Any = "auto"):
         if not isinstance(spec, MapSpec):
             raise InvalidParameterError(f"spec must be a MapSpec, got {type(spec).__name__}")
         settings = GrowSettings() if settings is None else settings
@@ -492,7 +498,8 @@ class Grower:
         f32 = jnp.float32
         oparams = opt.default_params()._replace(sigma0=f32(s.sigma0), eta_sigma=f32(s.eta_sigma), eta_B=f32(s.eta_B))
         self.solver = Solver(robot, self.cost, opt, optimizer_params=oparams, max_evals=s.max_evals,
-                             patience_evals=s.patience_evals, noise_std=s.noise_std)
+                             patience_evals=s.patience_evals, noise_std=s.noise_std, devices=devices)
+        self.devices = self.solver.placement.mesh
         self.world = default_world(robot) if spec.world is None else spec.world
         task = spec.task
         self._task = jax.jit(jax.vmap(lambda q, w: task(forward(robot, q, w, contacts=False), q, w), in_axes=(0, None)))
@@ -531,7 +538,8 @@ class Grower:
             has_hard = bool(self.spec.cost.hard_names)
             self._shared["checker"] = EdgeChecker(self.spec.robot, self.spec.cost if has_hard else None,
                                                   max_step=self.settings.edge_step,
-                                                  check_pairs=self.spec.check_pairs or not has_hard, world=self.world)
+                                                  check_pairs=self.spec.check_pairs or not has_hard, world=self.world,
+                                                  devices=self.devices)
         return self._shared["checker"]
 
     # ----------------------------------------------------------------- rounds

@@ -1,0 +1,177 @@
+"""Spread a batch of independent problems over devices with JAX's own sharding.
+
+A batched solve is embarrassingly parallel along its problem axis: problem
+``i`` never reads problem ``j``'s data. :class:`BatchPlacement` lays every
+batched input out along a one-axis device mesh (``jax.sharding.Mesh`` with
+the axis :data:`BATCH_AXIS`, ``NamedSharding(mesh, P("batch"))``), pads the
+batch to a multiple of the device count, replicates what all problems share,
+and brings results back to the host as NumPy. ``jax.jit`` then partitions the
+compiled solve over the mesh (GSPMD): every device runs its slice of the
+problems x population postures, and the only communication is the loop's
+"is any problem still running" test once per generation.
+
+The same code runs on one device, on all GPUs of a host, and on several
+hosts: call :func:`jax.distributed.initialize` in every process first (one
+process per host, same program, same seed); ``jax.devices()`` then lists the
+devices of all hosts, inputs are placed with
+:func:`jax.make_array_from_callback` (each process supplies its own shards),
+and results are gathered with
+:func:`jax.experimental.multihost_utils.process_allgather`, so every process
+sees every result and host-side code (the grower) stays identical on all of
+them.
+
+>>> import jax, numpy as np
+>>> from ngik_jax.sharding import BatchPlacement
+>>> place = BatchPlacement(jax.devices()[:1])
+>>> x = place.put(np.arange(6.0).reshape(3, 2), 3)
+>>> place.gather(x * 2, 3)
+array([[ 0.,  2.],
+       [ 4.,  6.],
+       [ 8., 10.]])
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from ngik_jax.errors import InvalidParameterError
+
+__all__ = ["BATCH_AXIS", "BatchPlacement", "batch_mesh", "resolve_devices"]
+
+BATCH_AXIS = "batch"
+"""Name of the mesh axis that the problem batch is split along."""
+
+def resolve_devices(devices: Any = "auto") -> list:
+    """The devices a batch is spread over.
+
+    Args:
+      devices: ``"auto"`` or None: every device of the default backend
+        (``jax.devices()``: all hosts' after :func:`jax.distributed.initialize`);
+        an int ``k``: the first ``k`` of them; a sequence of
+        :class:`jax.Device`; or a one-axis :class:`jax.sharding.Mesh`.
+
+    Returns:
+      The list of devices.
+
+    Raises:
+      InvalidParameterError: an unknown spelling, a count out of range, an
+        empty list, non-devices, or a mesh with more than one axis.
+    """
+    if devices is None or (isinstance(devices, str) and devices == "auto"):
+        return list(jax.devices())
+    if isinstance(devices, str):
+        raise InvalidParameterError(f"devices must be 'auto', a count, a list of jax devices or a Mesh, got {devices!r}")
+    if isinstance(devices, Mesh):
+        if devices.devices.ndim != 1:
+            raise InvalidParameterError(f"a batch mesh has one axis, got axes {devices.axis_names}")
+        return list(devices.devices.ravel())
+    if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
+        avail = jax.devices()
+        if not 1 <= int(devices) <= len(avail):
+            raise InvalidParameterError(f"devices={int(devices)}: this process sees {len(avail)} device(s)")
+        return list(avail[: int(devices)])
+    try:
+        out = list(devices)
+    except TypeError:
+        raise InvalidParameterError(f"devices must be 'auto', a count, a list of jax devices or a Mesh, "
+                                    f"got {type(devices).__name__}") from None
+    if not out:
+        raise InvalidParameterError("devices is empty")
+    if not all(isinstance(d, jax.Device) for d in out):
+        raise InvalidParameterError("devices must be jax.Device objects (see jax.devices())")
+    if len({id(d) for d in out}) != len(out):
+        raise InvalidParameterError("devices lists a device twice")
+    return out
+
+
+def batch_mesh(devices: Any = "auto") -> Mesh:
+    """A one-axis mesh (axis :data:`BATCH_AXIS`) over ``devices`` (see :func:`resolve_devices`)."""
+    if isinstance(devices, Mesh) and devices.axis_names == (BATCH_AXIS,):
+        return devices
+    return Mesh(np.asarray(resolve_devices(devices), dtype=object), (BATCH_AXIS,))
+
+
+class BatchPlacement:
+    """Places batched inputs along a device mesh and brings results home.
+
+    Args:
+      devices: see :func:`resolve_devices`.
+
+    Attributes:
+      mesh: the one-axis :class:`~jax.sharding.Mesh`.
+      n_devices: how many devices share a batch.
+    """
+
+    def __init__(self, devices: Any = "auto"):
+        self.mesh = batch_mesh(devices)
+        self.n_devices = int(self.mesh.devices.size)
+        self.batched = NamedSharding(self.mesh, P(BATCH_AXIS))
+        self.replicated = NamedSharding(self.mesh, P())
+
+    def __repr__(self) -> str:
+        kinds = sorted({d.platform for d in self.mesh.devices.ravel()})
+        return f"BatchPlacement({self.n_devices} device(s), {'/'.join(kinds)})"
+
+    def padded(self, n: int) -> int:
+        """The batch size ``n`` rounded up to a multiple of the device count."""
+        k = self.n_devices
+        return -(-int(n) // k) * k
+
+    def put(self, tree: Any, n: int) -> Any:
+        """Lay out a pytree of (n, ...) host arrays along the mesh.
+
+        The batch is padded to :meth:`padded` ``(n)`` by repeating its last
+        row (padding problems are real, finite problems whose results are
+        dropped by :meth:`gather`). Typed PRNG key arrays are supported.
+        """
+        m = self.padded(n)
+
+        def one(x):
+            if jax.dtypes.issubdtype(getattr(x, "dtype", None), jax.dtypes.prng_key):
+                impl = jax.random.key_impl(x)
+                data = one(jax.random.key_data(x))
+                return jax.random.wrap_key_data(data, impl=impl)
+            single = self.n_devices == 1 and jax.process_count() == 1
+            if single and isinstance(x, jax.Array) and x.ndim and x.shape[0] == n == m:
+                return jax.device_put(x, self.mesh.devices.ravel()[0])  # no host round trip
+            a = np.asarray(x)
+            if a.ndim == 0 or a.shape[0] != n:
+                raise InvalidParameterError(f"a batched input needs a leading axis of {n}, got shape {a.shape}")
+            if m != n:
+                a = np.concatenate([a, np.repeat(a[-1:], m - n, axis=0)])
+            if single:
+                return jax.device_put(a, self.mesh.devices.ravel()[0])
+            return jax.make_array_from_callback(a.shape, self.batched, lambda idx: a[idx])
+
+        return jax.tree_util.tree_map(one, tree)
+
+    def replicate(self, tree: Any) -> Any:
+        """Copy a pytree of arrays shared by all problems onto every device."""
+        if self.n_devices == 1 and jax.process_count() == 1:
+            return jax.device_put(tree, self.mesh.devices.ravel()[0])
+
+        def one(x):
+            a = np.asarray(x)
+            return jax.make_array_from_callback(a.shape, self.replicated, lambda idx: a[idx])
+
+        return jax.tree_util.tree_map(one, tree)
+
+    def gather(self, tree: Any, n: int) -> Any:
+        """Results as NumPy on the host (every process gets all), padding dropped."""
+
+        def one(x):
+            if isinstance(x, jax.Array) and not x.is_fully_addressable:
+                if x.is_fully_replicated:
+                    x = x.addressable_data(0)
+                else:
+                    from jax.experimental import multihost_utils
+
+                    x = multihost_utils.process_allgather(x, tiled=True)
+            return np.asarray(x)[:n]
+
+        return jax.tree_util.tree_map(one, tree)

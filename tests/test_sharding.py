@@ -1,0 +1,114 @@
+"""Batches spread over several devices give the same answers as one device.
+
+JAX fixes its device count at start-up, so the multi-device checks run in a
+subprocess with ``--xla_force_host_platform_device_count=4`` (four CPU
+"devices"), where one process can compare 1 and 4 devices side by side.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import ngik_jax as nj
+from ngik_jax.sharding import BatchPlacement, batch_mesh, resolve_devices
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    sys.path[:0] = [{root!r}, {tests!r}]
+    import jax, numpy as np
+    import ngik_jax as nj
+    from ngik_jax import costs, tasks
+    from conftest import TOY_XML
+    from roadmap.grower import Grower, GrowSettings, MapSpec
+
+    assert len(jax.devices()) == 4, jax.devices()
+    toy = nj.load_robot(TOY_XML)
+    world = nj.move(toy, nj.default_world(toy), "ball", pos=(0.55, 0.1, 0.5))
+    h = nj.compose(home=costs.home_posture(toy, weight=0.01), collision=costs.collision(toy),
+                   level=costs.position(toy, "tip", (0, 0, 0.5), mask=(0, 0, 1), weight=100.0))
+    spec = MapSpec("reach", toy, h, tasks.position(toy, "tip", mask=(1, 1, 0)), (0.3, -0.3), (0.8, 0.3), 0.1,
+                   smoothness=0.01, world=world)
+    # 6 problems per round: padded to 8 on four devices
+    st = GrowSettings(problems_per_round=6, popsize=16, max_evals=480, patience_evals=240, sigma0=0.3,
+                      max_rounds=4, connect_k=4)
+    out = {{}}
+    four, one = Grower(spec, st, devices=4), Grower(spec, st, devices=1)
+    out["devices"] = [four.solver.placement.n_devices, one.solver.placement.n_devices]
+    maps = {{}}
+    for name, g in (("four", four), ("one", one)):
+        rm, stats = g.grow(seed=1)
+        maps[name] = rm
+    a, b = maps["four"], maps["one"]
+    out["nodes"] = [len(a), len(b)]
+    out["same_postures"] = bool(np.array_equal(a.postures(), b.postures()))
+    out["same_edges"] = bool(np.array_equal(a.edges(), b.edges()))
+    # a checkpoint written on four devices resumes on one: the same map again
+    ck = os.path.join({tmp!r}, "ck.npz")
+    four.with_stops(max_rounds=2).grow(seed=1, checkpoint=ck)
+    c, _ = one.grow(seed=1, checkpoint=ck, resume=True)
+    out["resumed_same"] = bool(np.array_equal(c.postures(), b.postures()) and np.array_equal(c.edges(), b.edges()))
+    # evaluate() splits its batch too
+    Q = np.random.default_rng(0).uniform(-1, 1, (10, 3))
+    out["same_eval"] = bool(np.array_equal(four.solver.evaluate(Q).total, one.solver.evaluate(Q).total))
+    print("RESULT" + json.dumps(out))
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def four_devices(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sharding")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    code = SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"), tmp=str(tmp))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT")][-1]
+    return json.loads(line[len("RESULT"):])
+
+
+def test_grower_gives_the_same_map_on_one_and_four_devices(four_devices):
+    r = four_devices
+    assert r["devices"] == [4, 1]
+    assert r["nodes"][0] == r["nodes"][1] > 3
+    assert r["same_postures"] and r["same_edges"]
+
+
+def test_checkpoint_from_four_devices_resumes_on_one(four_devices):
+    assert four_devices["resumed_same"]
+
+
+def test_evaluate_is_split_without_changing_results(four_devices):
+    assert four_devices["same_eval"]
+
+
+def test_placement_pads_and_drops_the_padding():
+    place = BatchPlacement(1)
+    assert place.n_devices == 1 and place.padded(5) == 5
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(0), i))(np.arange(3))
+    x, k = place.put((np.arange(6.0).reshape(3, 2), keys), 3)
+    assert jax.dtypes.issubdtype(k.dtype, jax.dtypes.prng_key) and k.shape == (3,)
+    np.testing.assert_array_equal(place.gather(x + 1, 3), np.arange(1.0, 7.0).reshape(3, 2))
+    assert batch_mesh(1).axis_names == ("batch",)
+
+
+@pytest.mark.parametrize("bad", ["gpu0", 0, 99, [], ["cpu"], True, 2.5])
+def test_bad_device_choices_are_named(bad):
+    with pytest.raises(nj.InvalidParameterError, match="device"):
+        resolve_devices(bad)
+
+
+def test_put_refuses_a_wrong_batch_axis():
+    with pytest.raises(nj.InvalidParameterError, match="leading axis of 4"):
+        BatchPlacement(1).put(np.zeros((3, 2)), 4)
