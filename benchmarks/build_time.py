@@ -38,6 +38,11 @@ def build(spec, args, max_nodes: int) -> tuple:
                             connect_k=args.connect_k, target_coverage=args.coverage)
     grower = Grower(spec, settings)
     rm, stats = grower.grow(seed=args.seed, progress=args.progress)
+    warm = None
+    if args.warm:  # the same build again with another seed: everything compiled, the steady-state time
+        _, w = grower.grow(seed=args.seed + 1, progress=args.progress)
+        warm = dict(nodes=w.nodes, edges=w.edges, coverage=w.coverage, rounds=w.rounds, wall_s=w.wall_s,
+                    solve_s=w.solve_s, connect_s=w.connect_s, stop=w.stop_reason)
     first = stats.history[0]["time_s"] if stats.history else float("nan")
     rest = [h["time_s"] for h in stats.history[1:]]
     row = dict(map=spec.name, task_dim=spec.task_dim, spacing=spec.spacing, nodes=stats.nodes, edges=stats.edges,
@@ -45,7 +50,7 @@ def build(spec, args, max_nodes: int) -> tuple:
                solve_s=stats.solve_s, connect_s=stats.connect_s, first_round_s=first,
                round_s=float(np.median(rest)) if rest else float("nan"),
                evals_per_s=sum(h["evals"] for h in stats.history[1:]) / max(sum(rest), 1e-9),
-               success_rate=stats.success_rate, history=stats.history)
+               success_rate=stats.success_rate, warm=warm, history=stats.history)
     return grower, rm, row
 
 
@@ -116,6 +121,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--connect-k", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--warm", action="store_true",
+                    help="build each map a second time (seed + 1) with everything compiled and report that wall time too")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args(argv)
 
@@ -145,6 +152,14 @@ def main(argv=None) -> dict:
                      f"{r['coverage']:.2f} | {r['rounds']} | {r['stop']} | {r['wall_s']:.1f} | "
                      f"{r['first_round_s']:.1f} | {r['round_s']:.2f} | {r['connect_s']:.1f} | "
                      f"{r['evals_per_s']:.3g} | {r['success_rate']:.2f} |")
+    if any(r["warm"] for r in rows):
+        lines += ["", "Second build of each map (seed + 1), everything compiled:", "",
+                  "| map | nodes | edges | coverage | rounds | stop | wall (s) | solve (s) | connect (s) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            if w := r["warm"]:
+                lines.append(f"| {r['map']} | {w['nodes']} | {w['edges']} | {w['coverage']:.2f} | {w['rounds']} | "
+                             f"{w['stop']} | {w['wall_s']:.2f} | {w['solve_s']:.2f} | {w['connect_s']:.2f} |")
     lines += ["", f"A* on {grower.spec.name} ({len(rm)} nodes), home -> task-space goal, online edge checks:", "",
               "| query | ok | time (s) | checker (s) | A* runs | edges checked | blocked | path nodes |",
               "|---|---|---|---|---|---|---|---|"]

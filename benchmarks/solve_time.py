@@ -130,7 +130,30 @@ def main(argv=None) -> dict:
               f"{r['postures_per_s']:.3g} | {1e3 * r['median_reach_error_m']:.2f} | {r['feasible']:.2f} | {mem} |")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     Path(args.out, f"solve_time_{dev.platform}.json").write_text(json.dumps(out, indent=2))
+    plot(out, Path(args.out, f"solve_time_{dev.platform}.png"))
     return out
+
+
+def plot(out: dict, file: Path) -> None:
+    """Wall time (warm) against the number of problems solved in one batch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = out["batch"]
+    n = [r["problems"] for r in rows]
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.loglog(n, [r["wall_s"] for r in rows], "o-", label="one batched solve_batch call")
+    ax.loglog(n, [rows[0]["wall_s"] * k / n[0] for k in n], "k:", lw=0.8, label="one problem at a time")
+    ax.set_xlabel("independent problems in the batch")
+    ax.set_ylabel("wall time (s)")
+    ax.set_title(f"NGIK solves, {rows[0]['evals_per_problem']} evals each ({out['device']})", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(file, dpi=130)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
