@@ -36,9 +36,12 @@ import hashlib
 import json
 import math
 import os
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Self
 
 import jax
 import jax.numpy as jnp
@@ -46,7 +49,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ngik_jax.costs import Cost, Term, compose
-from ngik_jax.errors import InvalidParameterError, ShapeError
+from ngik_jax.errors import InvalidParameterError, RoadmapFileError, ShapeError
 from ngik_jax.kinematics import forward
 from ngik_jax.optimizers import make_optimizer
 from ngik_jax.solve import Problem, Solver
@@ -59,16 +62,17 @@ from .io import load_checkpoint, roadmap_from_state, roadmap_to_state, save_chec
 
 __all__ = [
     "BUILD_TERM",
-    "MapSpec",
+    "GrowInterrupted",
     "GrowSettings",
     "GrowStats",
     "Grower",
+    "MapSpec",
     "grow",
-    "map_building_term",
     "map_building_params",
-    "selection_weights",
-    "select_starts",
+    "map_building_term",
     "probe_points",
+    "select_starts",
+    "selection_weights",
 ]
 
 BUILD_TERM = "map_build"
@@ -434,9 +438,13 @@ class GrowStats:
       solves: NGIK solves run; evals: their evaluations.
       edges: edges added by the connection step.
       wall_s: wall time of this call (s); solve_s, connect_s: of which solving / connecting.
+      nonfinite: evaluations whose cost was NaN or infinite (a user's term, a
+        degenerate direction...); they rank last, never become a node, and the
+        solves go on.
       stop_reason: ``"covered"``, ``"max_nodes"``, ``"max_rounds"``,
-        ``"no_growth"`` or ``"time_budget"``.
-      history: per round: ``{"round", "nodes", "added", "coverage", "time_s", "evals"}``.
+        ``"no_growth"``, ``"time_budget"`` or ``"interrupted"`` (Ctrl-C or
+        SIGTERM; see :class:`GrowInterrupted`).
+      history: per round: ``{"round", "nodes", "added", "coverage", "time_s", "evals", "nonfinite"}``.
     """
 
     rounds: int = 0
@@ -445,6 +453,7 @@ class GrowStats:
     success_rate: float = 0.0
     solves: int = 0
     evals: int = 0
+    nonfinite: int = 0
     edges: int = 0
     wall_s: float = 0.0
     solve_s: float = 0.0
@@ -597,22 +606,32 @@ class Grower:
         Returns:
           ``(added, evals)``.
         """
-        spec, P = self.spec, self.settings.problems_per_round
+        added, evals, _ = self._apply(roadmap, self._solve_round(roadmap, seed, rnd))
+        return added, evals
+
+    def _solve_round(self, roadmap: Roadmap, seed: int, rnd: int):
+        """The round's solves (the roadmap is only read): what :meth:`_apply` needs."""
+        P = self.settings.problems_per_round
         Q0, problems, starts = self._problems(roadmap, seed, rnd)
         base = jax.random.fold_in(jax.random.key(int(seed)), rnd)
         keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(P))
         res = self.solver.solve_batch(Q0, keys=keys, problems=problems)
         T = self.task_points(res.q)
         kept, cost = self._accept(roadmap, res, T)
-        room = self.settings.max_nodes - len(roadmap.nodes_in_map(spec.name))
+        return res, T, kept, cost, starts
+
+    def _apply(self, roadmap: Roadmap, solved) -> tuple[int, int, int]:
+        """Add a solved round's accepted results to the roadmap: ``(added, evals, nonfinite)``."""
+        res, T, kept, cost, starts = solved
+        room = self.settings.max_nodes - len(roadmap.nodes_in_map(self.spec.name))
         kept = kept[: max(room, 0)]
         if len(kept):
-            roadmap.add_nodes(res.q[kept].astype(np.float64), T[kept], cost[kept], map=spec.name)
+            roadmap.add_nodes(res.q[kept].astype(np.float64), T[kept], cost[kept], map=self.spec.name)
         won = set(kept.tolist())
         for i, node in enumerate(starts.tolist()):
             if node >= 0:
                 roadmap.record_trial(node, i in won)
-        return len(kept), int(np.sum(res.n_evals))
+        return len(kept), int(np.sum(res.n_evals)), int(np.sum(res.n_nonfinite))
 
     # ------------------------------------------------------------------ grow
     def new_roadmap(self) -> Roadmap:
@@ -646,13 +665,45 @@ class Grower:
         Returns:
           ``(roadmap, stats)``.
 
+        Interrupting (Ctrl-C / SIGINT, or SIGTERM when no other handler is
+        installed) loses at most the round in flight: the checkpoint keeps the
+        last completed round, and :class:`GrowInterrupted` (a
+        ``KeyboardInterrupt``) is raised carrying the roadmap of the completed
+        rounds and the statistics (``stop_reason == "interrupted"``).
+
         Raises:
           InvalidParameterError: a checkpoint from another build.
-          RoadmapFileError: an unreadable checkpoint.
+          RoadmapFileError: an unreadable, corrupt or foreign checkpoint.
+          GrowInterrupted: on Ctrl-C or SIGTERM, after the checkpoint was saved.
         """
         t_start = time.perf_counter()
         s, spec = self.settings, self.spec
-        rm, rnd, idle, stats = self._start(seed, checkpoint, resume, roadmap)
+        with _Signals() as signals:
+            rm, rnd, idle, stats = self._start(seed, checkpoint, resume, roadmap)
+            try:
+                self._rounds(rm, seed, rnd, idle, stats, checkpoint, progress, signals, t_start)
+                t0 = time.perf_counter()
+                if s.connect_k > 0 and len(rm.nodes_in_map(spec.name)) > 1:
+                    edge_ok, _ = self.checker.for_world(self.world)
+                    stats.edges = rm.connect_knn(s.connect_k, edge_ok, s.connect_max_length, map=spec.name)
+                stats.connect_s = time.perf_counter() - t0
+            except KeyboardInterrupt as exc:
+                if isinstance(exc, GrowInterrupted):
+                    raise
+                stats.stop_reason = "interrupted"
+                stats.nodes = len(rm.nodes_in_map(spec.name))
+                stats.wall_s = time.perf_counter() - t_start
+                raise GrowInterrupted(rm, stats, checkpoint, signals.received or "SIGINT") from None
+        stats.wall_s = time.perf_counter() - t_start
+        return rm, stats
+
+    def _rounds(self, rm: Roadmap, seed: int, rnd: int, idle: int, stats: GrowStats, checkpoint, progress: bool,
+                signals: _Signals, t_start: float) -> None:
+        """The growth loop. A round's solves may be interrupted (the round is
+        lost); adding its nodes, updating the statistics and writing the
+        checkpoint are not: a signal arriving then is raised once they are done,
+        so the roadmap and the checkpoint always hold whole rounds."""
+        s, spec = self.settings, self.spec
         bar = _progress(progress, s.max_nodes, len(rm.nodes_in_map(spec.name)), spec.name)
         try:
             while True:
@@ -660,31 +711,28 @@ class Grower:
                 reason = self._stop(stats, rnd, idle, time.perf_counter() - t_start)
                 if reason:
                     stats.stop_reason = reason
-                    break
+                    return
                 t0 = time.perf_counter()
-                added, evals = self.step(rm, seed, rnd)
-                dt = time.perf_counter() - t0
-                rnd, idle = rnd + 1, 0 if added else idle + 1
-                stats.rounds, stats.solves, stats.evals = rnd, stats.solves + s.problems_per_round, stats.evals + evals
-                stats.solve_s += dt
-                stats.history.append({"round": rnd, "nodes": len(rm.nodes_in_map(spec.name)), "added": added,
-                                      "coverage": self.coverage(rm), "time_s": dt, "evals": evals})
-                stats.success_rate = sum(h["added"] for h in stats.history) / max(stats.solves, 1)
-                if checkpoint is not None:
-                    self._save(checkpoint, rm, seed, rnd, idle, stats)
+                solved = self._solve_round(rm, seed, rnd)
+                with signals.deferred():
+                    added, evals, bad = self._apply(rm, solved)
+                    dt = time.perf_counter() - t0
+                    rnd, idle = rnd + 1, 0 if added else idle + 1
+                    stats.rounds, stats.solves = rnd, stats.solves + s.problems_per_round
+                    stats.evals, stats.nonfinite = stats.evals + evals, stats.nonfinite + bad
+                    stats.solve_s += dt
+                    stats.history.append({"round": rnd, "nodes": len(rm.nodes_in_map(spec.name)), "added": added,
+                                          "coverage": self.coverage(rm), "time_s": dt, "evals": evals,
+                                          "nonfinite": bad})
+                    stats.success_rate = sum(h["added"] for h in stats.history) / max(stats.solves, 1)
+                    if checkpoint is not None:
+                        self._save(checkpoint, rm, seed, rnd, idle, stats)
                 if bar is not None:
                     bar.update(added)
                     bar.set_postfix(cov=f"{stats.history[-1]['coverage']:.2f}", succ=f"{stats.success_rate:.2f}")
         finally:
             if bar is not None:
                 bar.close()
-        t0 = time.perf_counter()
-        if s.connect_k > 0 and len(rm.nodes_in_map(spec.name)) > 1:
-            edge_ok, _ = self.checker.for_world(self.world)
-            stats.edges = rm.connect_knn(s.connect_k, edge_ok, s.connect_max_length, map=spec.name)
-        stats.connect_s = time.perf_counter() - t0
-        stats.wall_s = time.perf_counter() - t_start
-        return rm, stats
 
     def _stop(self, stats: GrowStats, rnd: int, idle: int, elapsed: float) -> str:
         s = self.settings
@@ -704,20 +752,25 @@ class Grower:
     def _start(self, seed, checkpoint, resume, roadmap):
         if resume and checkpoint is not None and os.path.exists(checkpoint):
             st = load_checkpoint(checkpoint)
+            where = f"checkpoint {os.fspath(checkpoint)!r}"
+            missing = [k for k in _CHECKPOINT_KEYS if k not in st]
+            if missing:
+                raise RoadmapFileError(f"{where} is not a grower checkpoint: it has no {', '.join(missing)}")
             want = {"grower.map": self.spec.name, "grower.seed": int(seed),
                     "grower.fingerprint": self.settings.fingerprint()}
             for key, value in want.items():
                 if st.get(key) != value:
                     raise InvalidParameterError(
-                        f"checkpoint {os.fspath(checkpoint)!r} is from another build: {key} is "
-                        f"{st.get(key)!r}, this build has {value!r}"
+                        f"{where} is from another build: {key} is {st.get(key)!r}, this build has {value!r}"
                     )
             rm = roadmap_from_state({k[len("roadmap."):]: v for k, v in st.items() if k.startswith("roadmap.")},
                                     source=os.fspath(checkpoint))
             rm.validate_against(self.spec.robot.name, self.spec.robot.model_hash, self.spec.robot.motor_names)
-            stats = GrowStats(**{k: v for k, v in st["grower.stats"].items()})
+            if self.spec.name not in rm.map_names:
+                raise RoadmapFileError(f"{where} holds no map {self.spec.name!r}")
+            stats, rnd, idle = _checkpoint_stats(st, where)
             stats.edges = stats.connect_s = 0
-            return rm, int(st["grower.round"]), int(st["grower.idle"]), stats
+            return rm, rnd, idle, stats
         rm = self.new_roadmap() if roadmap is None else roadmap
         self._register(rm)
         return rm, 0, 0, GrowStats()
@@ -728,6 +781,103 @@ class Grower:
                       "grower.idle": int(idle), "grower.fingerprint": self.settings.fingerprint(),
                       "grower.stats": stats.to_json()})
         save_checkpoint(path, state)
+
+
+
+_CHECKPOINT_KEYS = ("grower.map", "grower.seed", "grower.round", "grower.idle", "grower.fingerprint", "grower.stats")
+
+
+def _checkpoint_stats(st: dict[str, Any], where: str) -> tuple[GrowStats, int, int]:
+    """The statistics, round and idle count of a checkpoint, validated."""
+    rnd, idle, raw = st["grower.round"], st["grower.idle"], st["grower.stats"]
+    ints = all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in (rnd, idle))
+    if not ints or not isinstance(raw, dict):
+        raise RoadmapFileError(f"{where} has an invalid round, idle count or statistics")
+    known = {f.name for f in dataclasses.fields(GrowStats)}
+    try:
+        stats = GrowStats(**{k: v for k, v in raw.items() if k in known})  # newer fields are dropped
+    except TypeError as e:
+        raise RoadmapFileError(f"{where} has invalid statistics ({e})") from None
+    if stats.rounds != rnd or not isinstance(stats.history, list):
+        raise RoadmapFileError(f"{where} is inconsistent: round {rnd} but statistics of {stats.rounds} rounds")
+    return stats, rnd, idle
+
+
+class GrowInterrupted(KeyboardInterrupt):
+    """A build stopped by Ctrl-C (SIGINT) or SIGTERM; the completed rounds are kept.
+
+    A ``KeyboardInterrupt``, so code that does not know it stops as on any
+    Ctrl-C. When it is raised, the checkpoint (if the build has one) already
+    holds the last completed round: ``grow(..., resume=True)`` continues from
+    there to the map an uninterrupted build gives.
+
+    Attributes:
+      roadmap: the roadmap after the last completed round (no edges added).
+      stats: the build's :class:`GrowStats`, ``stop_reason == "interrupted"``.
+      checkpoint: the checkpoint path, or None.
+      signal: ``"SIGINT"`` or ``"SIGTERM"``.
+    """
+
+    def __init__(self, roadmap: Roadmap, stats: GrowStats, checkpoint, signal_name: str):
+        self.roadmap, self.stats, self.signal = roadmap, stats, signal_name
+        self.checkpoint = None if checkpoint is None else os.fspath(checkpoint)
+        where = f"; checkpoint {self.checkpoint!r} holds them" if self.checkpoint else ""
+        super().__init__(f"map build interrupted by {signal_name} after {stats.rounds} completed "
+                         f"round(s), {stats.nodes} node(s){where}")
+
+    def __reduce__(self):
+        return (KeyboardInterrupt, (str(self),))
+
+
+class _Signals:
+    """SIGINT and SIGTERM during a build: raised as KeyboardInterrupt, except
+    inside :meth:`deferred`, where they are held until the block ends.
+
+    Handlers are installed only in the main thread and only over the default
+    ones (a handler the application installed is left alone); they are
+    restored on exit.
+    """
+
+    def __init__(self) -> None:
+        self.received = ""
+        self._deferring = False
+        self._pending: str = ""
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> Self:
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        defaults = {signal.SIGINT: signal.default_int_handler}
+        if hasattr(signal, "SIGTERM"):
+            defaults[signal.SIGTERM] = signal.SIG_DFL
+        for sig, default in defaults.items():
+            if signal.getsignal(sig) is default:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        self.received = self.received or name
+        if self._deferring:
+            self._pending = self._pending or name
+            return
+        raise KeyboardInterrupt(name)
+
+    @contextmanager
+    def deferred(self):
+        self._deferring = True
+        try:
+            yield
+        finally:
+            self._deferring = False
+        if self._pending:
+            name, self._pending = self._pending, ""
+            raise KeyboardInterrupt(name)
 
 
 def _progress(enabled: bool, total: int, initial: int, name: str):
