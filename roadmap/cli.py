@@ -73,7 +73,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
       The exit status: 0 on success, 2 for bad input or a library error
-      (reported as one line on stderr), 130 when interrupted.
+      (reported as one line on stderr), 130 when interrupted (143 on SIGTERM
+      during a map build, whose completed rounds are in its checkpoint).
     """
     parser = _parser()
     args = parser.parse_args(_protect_numbers(sys.argv[1:] if argv is None else list(argv)))
@@ -89,10 +90,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args) or 0)
     except (NGIKError, OSError) as exc:
         return _fail(str(exc))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        # a map build (GrowInterrupted) has saved its last completed round
+        sig = getattr(exc, "signal", "SIGINT")
+        saved = getattr(exc, "checkpoint", None)
+        where = f"; round {exc.stats.rounds} is saved in {saved}" if saved else ""
         hint = " (continue with --resume)" if args.command == "build" else ""
-        print(f"\ntrm: interrupted{hint}", file=sys.stderr)
-        return 130
+        print(f"\ntrm: interrupted by {sig}{where}{hint}", file=sys.stderr)
+        return 143 if sig == "SIGTERM" else 130
 
 
 def _fail(message: str) -> int:

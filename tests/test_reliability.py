@@ -290,3 +290,20 @@ def test_the_same_seed_gives_the_same_posture(toy):
     np.testing.assert_array_equal(a.q, b.q)
     assert float(a.cost) == float(b.cost) and int(a.n_evals) == int(b.n_evals)
     assert not np.array_equal(a.q, c.q)
+
+
+# ------------------------------------------------------------------ the command line
+@pytest.mark.parametrize(("sig", "rc"), [("SIGINT", 130), ("SIGTERM", 143)])
+def test_the_cli_reports_an_interrupted_build_in_one_line(grower, monkeypatch, capsys, sig, rc):
+    from roadmap import cli
+
+    rm = grower.new_roadmap()
+    stats = grower.with_stops(max_rounds=1).grow(seed=0)[1]
+
+    def interrupted_build(args):
+        raise GrowInterrupted(rm, stats, "out/reach.ckpt", sig)
+
+    monkeypatch.setattr(cli, "_cmd_build", interrupted_build)
+    assert cli.main(["build", "reach"]) == rc
+    err = capsys.readouterr().err.strip()
+    assert err == f"trm: interrupted by {sig}; round 1 is saved in out/reach.ckpt (continue with --resume)"
