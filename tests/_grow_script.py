@@ -34,7 +34,7 @@ SETTINGS = {"problems_per_round": 4, "popsize": 16, "max_evals": 480, "patience_
                 "target_coverage": 1.0, "patience_rounds": 100, "connect_k": 3}
 
 
-def grower(rounds: int) -> Grower:
+def grower(rounds: int, **settings) -> Grower:
     toy = nj.load_robot(TOY_XML)
     world = nj.move(toy, nj.default_world(toy), "ball", pos=(0.55, 0.1, 0.5))
     h = nj.compose(
@@ -44,7 +44,7 @@ def grower(rounds: int) -> Grower:
     )
     spec = MapSpec("reach", toy, h, tasks.position(toy, "tip", mask=(1, 1, 0)), (0.3, -0.3), (0.8, 0.3), 0.1,
                    world=world)
-    return Grower(spec, GrowSettings(max_rounds=rounds, **SETTINGS))
+    return Grower(spec, GrowSettings(max_rounds=rounds, **{**SETTINGS, **settings}))
 
 
 def main() -> int:
