@@ -14,7 +14,10 @@ import numpy as np
 
 from ngik_jax.errors import InvalidParameterError, ShapeError
 
-__all__ = ["PointRef", "point", "vector", "mask3", "positive", "nonnegative"]
+__all__ = ["PointRef", "point", "vector", "mask3", "positive", "nonnegative", "F32_MAX"]
+
+F32_MAX = float(np.finfo(np.float32).max)
+"""Largest float32: device data beyond it would turn into inf."""
 
 
 class PointRef(NamedTuple):
@@ -44,6 +47,8 @@ def vector(value: Any, what: str, n: int = 3, *, unit: bool = False) -> jnp.ndar
         raise ShapeError(f"{what} must have shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise InvalidParameterError(f"{what} contains NaN or infinite values: {arr.tolist()}")
+    if np.any(np.abs(arr) > F32_MAX):
+        raise InvalidParameterError(f"{what} is beyond the float32 range (|x| <= {F32_MAX:.3g}): {arr.tolist()}")
     if unit:
         norm = np.linalg.norm(arr)
         if norm < 1e-9:
@@ -67,6 +72,8 @@ def _scalar(value: Any, what: str) -> float:
         raise InvalidParameterError(f"{what} must be a number, got {value!r}") from None
     if not np.isfinite(v):
         raise InvalidParameterError(f"{what} must be finite, got {v}")
+    if abs(v) > F32_MAX:
+        raise InvalidParameterError(f"{what} is beyond the float32 range (|x| <= {F32_MAX:.3g}), got {v}")
     return v
 
 

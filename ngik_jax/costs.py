@@ -91,6 +91,19 @@ class CostValue(NamedTuple):
     feasible: jax.Array
 
 
+def _finite_as(a: Any, dtype: Any) -> bool:
+    """``a`` is numeric and stays finite once cast to ``dtype`` (float32 overflows at 3.4e38)."""
+    try:
+        x = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    if not np.all(np.isfinite(x)):
+        return False
+    if np.issubdtype(dtype, np.floating):
+        return bool(np.all(np.abs(x) <= np.finfo(dtype).max))
+    return True
+
+
 def _weight(value: Any, name: str) -> float:
     try:
         w = float(value)
@@ -98,8 +111,8 @@ def _weight(value: Any, name: str) -> float:
         raise InvalidParameterError(f"weight of term {name!r} must be a number, got {value!r}") from None
     if math.isnan(w):
         raise InvalidParameterError(f"weight of term {name!r} is NaN")
-    if w < 0 or math.isinf(w):
-        raise InvalidParameterError(f"weight of term {name!r} must be finite and >= 0, got {w}")
+    if w < 0 or math.isinf(w) or w > fr.F32_MAX:
+        raise InvalidParameterError(f"weight of term {name!r} must be finite (float32) and >= 0, got {w}")
     return w
 
 
@@ -210,8 +223,9 @@ class Cost:
             for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(out[name])):
                 if np.shape(a) != np.shape(b):
                     raise ShapeError(f"parameter of term {name!r} must have shape {np.shape(b)}, got {np.shape(a)}")
-                if not np.all(np.isfinite(np.asarray(a, dtype=np.float64))):
-                    raise InvalidParameterError(f"parameter of term {name!r} contains NaN or inf")
+                if not _finite_as(a, np.asarray(b).dtype):
+                    raise InvalidParameterError(f"parameter of term {name!r} contains NaN or inf "
+                                                f"(or values beyond its {np.asarray(b).dtype} range)")
             out[name] = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, jnp.asarray(b).dtype), p, out[name])
         return out
 

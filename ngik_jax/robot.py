@@ -40,6 +40,7 @@ _PLANE, _SPHERE, _CAPSULE, _BOX = (
     int(mujoco.mjtGeom.mjGEOM_BOX),
 )
 _PRIMITIVE = {_PLANE, _SPHERE, _CAPSULE, _BOX}
+_F32_MAX = float(np.finfo(np.float32).max)
 _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
 
 
@@ -211,6 +212,8 @@ class Robot:
             )
         if not np.all(np.isfinite(arr)):
             raise InvalidParameterError("posture contains NaN or infinite values")
+        if np.any(np.abs(arr) > _F32_MAX):
+            raise InvalidParameterError("posture has values beyond the float32 range (the device's)")
         return arr
 
     def qpos(self, q: np.ndarray) -> np.ndarray:

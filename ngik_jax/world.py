@@ -62,12 +62,12 @@ def move(robot, world: World, name: str, pos: Any = None, quat: Any = None) -> W
         p = np.asarray(pos, dtype=np.float64)
         if p.shape != (3,):
             raise ShapeError(f"position of {name!r} must have shape (3,), got {p.shape}")
-        if not np.all(np.isfinite(p)):
-            raise InvalidParameterError(f"position of {name!r} is not finite")
+        if not np.all(np.isfinite(p) & (np.abs(p) <= np.finfo(np.float32).max)):
+            raise InvalidParameterError(f"position of {name!r} is not finite (in float32): {p.tolist()}")
         mp[i] = p
     if quat is not None:
         qv = np.asarray(quat, dtype=np.float64)
-        if qv.shape != (4,) or not np.all(np.isfinite(qv)) or np.linalg.norm(qv) < 1e-9:
+        if qv.shape != (4,) or not np.all(np.isfinite(qv)) or not 1e-9 <= np.linalg.norm(qv) < np.inf:
             raise InvalidParameterError(f"orientation of {name!r} must be a finite nonzero (4,) quaternion")
         mq[i] = qv / np.linalg.norm(qv)
     return World(jnp.asarray(mp, jnp.float32), jnp.asarray(mq, jnp.float32))

@@ -20,6 +20,8 @@ import inspect
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from ngik_jax.errors import InvalidParameterError, unknown_name
 from ngik_jax.optimizers.base import (
     Optimizer,
@@ -78,6 +80,11 @@ __all__ = [
     "update_best",
 ]
 
+MAX_DIM = 4096
+"""Largest search-space dimension :func:`make_optimizer` accepts (xNES keeps a dim x dim matrix)."""
+MAX_POPSIZE = 2**20
+"""Largest population :func:`make_optimizer` accepts (a generation is popsize x dim on the device)."""
+
 #: Registry: name -> factory ``(dim, **static_settings) -> Optimizer``.
 OPTIMIZERS: dict[str, Callable[..., Optimizer]] = {
     "xnes": xnes,
@@ -117,4 +124,9 @@ def make_optimizer(name: str, dim: int, **static: Any) -> Optimizer:
             f"optimizer {name!r} takes no setting(s) {unknown}; "
             f"valid: {sorted(accepted)}"
         )
+    if isinstance(dim, int | np.integer) and not isinstance(dim, bool) and dim > MAX_DIM:
+        raise InvalidParameterError(f"dim must be <= {MAX_DIM}, got {dim}")
+    pop = static.get("popsize")
+    if isinstance(pop, int | np.integer) and not isinstance(pop, bool) and pop > MAX_POPSIZE:
+        raise InvalidParameterError(f"popsize must be <= {MAX_POPSIZE}, got {pop}")
     return factory(dim, **static)

@@ -58,6 +58,10 @@ STOP_REASONS: dict[int, str] = {
 }
 
 
+_MAX_EVALS = 2**31 - 2**21  # the counters are int32; room for one more generation
+_MAX_HISTORY = 65_536  # default history slots at most (the last slot then holds the final value)
+
+
 class MinimizeResult(NamedTuple):
     """Outcome of :func:`minimize` (a pytree; batched under ``vmap``).
 
@@ -397,7 +401,7 @@ def minimize(
         skips the noise and the re-evaluation.
       limit_penalty: weight of the squared distance outside the limits.
       history_len: length of the history buffers (static); default
-        ``ceil(max_evals / popsize)``.
+        ``ceil(max_evals / popsize)``, at most 65536.
       improve_rtol: relative improvement that resets the patience counter.
 
     Returns:
@@ -413,11 +417,13 @@ def minimize(
         raise ShapeError(f"x0 must have shape ({d},), got {np.shape(x0)}")
     _check_limits(lower, upper, d)
     max_evals = _check_int("max_evals", max_evals, pop)
+    if max_evals > _MAX_EVALS:
+        raise InvalidParameterError(f"max_evals must be <= {_MAX_EVALS} (int32 counters), got {max_evals}")
     if patience_evals is not None:
         patience_evals = _check_int("patience_evals", patience_evals, 1)
     horizon = _check_int(
         "history_len",
-        math.ceil(max_evals / pop) if history_len is None else history_len,
+        min(math.ceil(max_evals / pop), _MAX_HISTORY) if history_len is None else history_len,
         1,
     )
     for name, value in (
