@@ -292,6 +292,10 @@ def compose(terms: Mapping[str, Term] | None = None, /, *, weights: Mapping[str,
       >>> float(v.total), float(v.terms["gate"]), bool(v.feasible)
       (11.0, 10.0, False)
     """
+    if terms is not None and not isinstance(terms, Mapping):
+        raise InvalidParameterError(f"terms must be a dict name -> Term, got {type(terms).__name__}")
+    if weights is not None and not isinstance(weights, Mapping):
+        raise InvalidParameterError(f"weights must be a dict term name -> weight, got {type(weights).__name__}")
     all_terms = dict(terms or {})
     for name, t in named.items():
         if name in all_terms:
@@ -397,7 +401,10 @@ def collision(robot, *, depth_weight: float = 0.0, margin: float = 0.0, ignore: 
     """
     if robot.npair == 0:
         raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs")
-    ignore = (ignore,) if isinstance(ignore, str) else tuple(ignore)
+    ignore = (ignore,) if isinstance(ignore, str) else ignore
+    if not isinstance(ignore, Sequence | set | frozenset) or not all(isinstance(n, str) for n in ignore):
+        raise InvalidParameterError(f"collision ignore must be a geom or body name or a list of them, got {ignore!r}")
+    ignore = tuple(ignore)
     mask = _pair_mask(robot, ignore)
     params = {
         "mask": jnp.asarray(mask),
@@ -437,6 +444,8 @@ def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: st
     f = robot.frame(frame)
     tgt = fr.point(robot, target, "position target")
     m = fr.mask3(mask, "position mask")
+    if not isinstance(shape, str):
+        raise InvalidParameterError(f"position shape must be 'point', 'box' or 'sphere', got {shape!r}")
     if shape == "point":
         half = jnp.zeros(3, jnp.float32)
     elif shape == "box":

@@ -21,6 +21,7 @@ __all__ = [
     "ModelMismatchError",
     "PlanningError",
     "unknown_name",
+    "as_float64",
 ]
 
 
@@ -79,3 +80,23 @@ def unknown_name(kind: str, name: str, valid: Iterable[str]) -> UnknownNameError
         more = f" (and {len(valid) - 12} more)" if len(valid) > 12 else ""
         hint = f"valid names: {shown}{more}"
     return UnknownNameError(f"unknown {kind} {name!r}; {hint}")
+
+
+def as_float64(value: object, what: str):
+    """``value`` as a float64 NumPy array, or an :class:`InvalidParameterError` naming ``what``.
+
+    Only the conversion is checked (strings, ``None``, complex numbers, ragged
+    lists and objects are refused); shapes and finiteness are the caller's.
+    """
+    import warnings
+
+    import numpy as np
+
+    if value is None or isinstance(value, str | bytes) or np.iscomplexobj(value):
+        raise InvalidParameterError(f"{what} must be numeric, got {value!r}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError, np.exceptions.ComplexWarning):
+        raise InvalidParameterError(f"{what} must be numeric, got {value!r}") from None

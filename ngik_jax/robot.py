@@ -25,6 +25,7 @@ import numpy as np
 
 from ngik_jax.errors import (
     InvalidParameterError,
+    as_float64,
     ModelError,
     ShapeError,
     unknown_name,
@@ -203,7 +204,7 @@ class Robot:
           ShapeError: the last axis is not ``n_motors``.
           InvalidParameterError: NaN or infinite entries.
         """
-        arr = np.asarray(q, dtype=np.float64)
+        arr = as_float64(q, f"posture for {self.name!r}")
         if arr.ndim == 0 or arr.shape[-1] != self.n_motors or (not batch and arr.ndim != 1):
             want = f"(..., {self.n_motors})" if batch else f"({self.n_motors},)"
             raise ShapeError(
@@ -242,8 +243,12 @@ def _compile(source: Any) -> tuple[mujoco.MjModel, str]:
                 return mujoco.MjModel.from_xml_string(text), "model"
             except Exception as exc:
                 raise ModelError(f"malformed model XML: {exc}") from exc
-        path = Path(text).expanduser()
-        if not path.is_file():
+        try:
+            path = Path(text).expanduser()
+            found = path.is_file()
+        except (OSError, ValueError, RuntimeError) as exc:  # a NUL byte, "~nobody", a name too long
+            raise ModelError(f"not a model file name or XML string: {text[:60]!r} ({exc})") from None
+        if not found:
             raise ModelError(f"model file not found: {path}")
         try:
             return mujoco.MjModel.from_xml_path(str(path)), path.stem
@@ -282,7 +287,7 @@ def _identity_coupling(m: mujoco.MjModel) -> tuple[Coupling, np.ndarray, np.ndar
 def _vector(value: Any, n: int, what: str, default: np.ndarray) -> np.ndarray:
     if value is None:
         return np.asarray(default, dtype=np.float64).copy()
-    arr = np.asarray(value, dtype=np.float64)
+    arr = as_float64(value, what)
     if arr.shape != (n,):
         raise ShapeError(f"{what} must have shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -415,7 +420,7 @@ def load_robot(
         index[f"body:{bname}"] = m.nsite + i
 
     pairs = _pairs(m)
-    if contacts not in ("auto", "primitive", "mjx"):
+    if not isinstance(contacts, str) or contacts not in ("auto", "primitive", "mjx"):
         raise InvalidParameterError(f"contacts must be 'auto', 'primitive' or 'mjx', got {contacts!r}")
     supported = _primitive_supported(m, pairs)
     if contacts == "primitive" and not supported:
@@ -423,7 +428,7 @@ def load_robot(
             "the primitive contact path handles plane, sphere, capsule and box pairs "
             "(no box-box, plane-box); use contacts='mjx' for this model"
         )
-    if kinematics not in ("auto", "tree", "mjx"):
+    if not isinstance(kinematics, str) or kinematics not in ("auto", "tree", "mjx"):
         raise InvalidParameterError(f"kinematics must be 'auto', 'tree' or 'mjx', got {kinematics!r}")
     from ngik_jax import treefk
 

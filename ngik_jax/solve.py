@@ -122,12 +122,18 @@ class Solver:
             # simplex have their own.
             population = optimizer in ("xnes", "sir", "sird") and popsize is not None
             optimizer = make_optimizer(optimizer, robot.n_motors, **({"popsize": popsize} if population else {}))
+        if not isinstance(optimizer, Optimizer):
+            raise InvalidParameterError(f"optimizer must be a name or an Optimizer, got {type(optimizer).__name__}")
         if optimizer.dim != robot.n_motors:
             raise ShapeError(f"optimizer dimension {optimizer.dim} != robot motors {robot.n_motors}")
         self.optimizer = optimizer
         self.optimizer_params = optimizer.default_params() if optimizer_params is None else optimizer_params
-        self.settings = dict(max_evals=int(max_evals), patience_evals=patience_evals, sigma_tol=float(sigma_tol),
-                             noise_std=float(noise_std), limit_penalty=float(limit_penalty))
+        try:
+            self.settings = dict(max_evals=int(max_evals), patience_evals=patience_evals, sigma_tol=float(sigma_tol),
+                                 noise_std=float(noise_std), limit_penalty=float(limit_penalty))
+        except (TypeError, ValueError, OverflowError):
+            raise InvalidParameterError("max_evals, sigma_tol, noise_std and limit_penalty must be numbers, got "
+                                        f"{(max_evals, sigma_tol, noise_std, limit_penalty)!r}") from None
         # float32 limits rounded inwards, so a clipped posture never leaves the float64 limits
         lo, hi = robot.lower.astype(np.float32), robot.upper.astype(np.float32)
         lo = np.where(lo < robot.lower, np.nextafter(lo, np.float32(np.inf)), lo)

@@ -153,7 +153,10 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
 def motor(robot, names: Sequence[str] | str) -> TaskFn:
     """Motor values themselves as task coordinates (e.g. one finger angle), radians."""
-    names = [names] if isinstance(names, str) else list(names)
+    names = [names] if isinstance(names, str) else names
+    if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
+        raise InvalidParameterError(f"motor task needs a motor name or a list of them, got {names!r}")
+    names = list(names)
     if not names:
         raise InvalidParameterError("motor task needs at least one motor name")
     idx = np.array([robot.motor(n) for n in names])

@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax.errors import InvalidParameterError, ShapeError
+from ngik_jax.errors import InvalidParameterError, ShapeError, as_float64
 
 __all__ = ["World", "default_world", "move"]
 
@@ -59,14 +59,14 @@ def move(robot, world: World, name: str, pos: Any = None, quat: Any = None) -> W
     i = robot.mocap(name)
     mp, mq = np.array(world.mocap_pos), np.array(world.mocap_quat)
     if pos is not None:
-        p = np.asarray(pos, dtype=np.float64)
+        p = as_float64(pos, f"position of {name!r}")
         if p.shape != (3,):
             raise ShapeError(f"position of {name!r} must have shape (3,), got {p.shape}")
         if not np.all(np.isfinite(p) & (np.abs(p) <= np.finfo(np.float32).max)):
             raise InvalidParameterError(f"position of {name!r} is not finite (in float32): {p.tolist()}")
         mp[i] = p
     if quat is not None:
-        qv = np.asarray(quat, dtype=np.float64)
+        qv = as_float64(quat, f"orientation of {name!r}")
         if qv.shape != (4,) or not np.all(np.isfinite(qv)) or not 1e-9 <= np.linalg.norm(qv) < np.inf:
             raise InvalidParameterError(f"orientation of {name!r} must be a finite nonzero (4,) quaternion")
         mq[i] = qv / np.linalg.norm(qv)

@@ -759,7 +759,7 @@ class Roadmap:
           PlanningError: no nodes to search (e.g. empty map).
         """
         m = self.tasks(map).shape[1]
-        t = np.asarray(t, dtype=np.float64)
+        t = as_float_array(t, (None,) * max(np.ndim(t) if not isinstance(t, str) else 0, 1), "t")
         shape = (m,) if t.ndim == 1 else (None, m)
         return self._query("t", as_float_array(t, shape, "t"), k, map)
 

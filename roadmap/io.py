@@ -389,7 +389,7 @@ def _decode_state(doc_bytes: bytes, payload: bytes, where: str) -> dict[str, Any
         if buf.tell() != len(payload):
             raise ValueError(f"{len(payload) - buf.tell()} unread payload bytes")
         return out
-    except (ValueError, KeyError, TypeError, EOFError, OSError, SyntaxError) as e:
+    except Exception as e:  # noqa: BLE001 - NumPy's header parser raises anything (tokenize errors...)
         raise RoadmapFileError(
             f"{where}: undecodable content ({type(e).__name__}: {e})"
         ) from None

@@ -305,7 +305,13 @@ class Planner:
             return _Goal(rm.postures()[node], node, None)
         if isinstance(goal, bool):
             raise UnknownNameError(f"node ids are ints, got {goal!r}")
-        q = np.asarray(goal)
+        try:
+            q = np.asarray(goal, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(
+                f"goal must be a node id, a ({rm.n_dof},) posture, or a task "
+                f"point with map=...; got {goal!r}"
+            ) from None
         if q.shape != (rm.n_dof,):
             raise ShapeError(
                 f"goal must be a node id, a ({rm.n_dof},) posture, or a task "
