@@ -812,7 +812,8 @@ class GrowInterrupted(KeyboardInterrupt):
     there to the map an uninterrupted build gives.
 
     Attributes:
-      roadmap: the roadmap after the last completed round (no edges added).
+      roadmap: the roadmap after the last completed round (with the edges made
+        so far if the signal came while connecting the nodes).
       stats: the build's :class:`GrowStats`, ``stop_reason == "interrupted"``.
       checkpoint: the checkpoint path, or None.
       signal: ``"SIGINT"`` or ``"SIGTERM"``.

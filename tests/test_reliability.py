@@ -115,7 +115,8 @@ def test_sigkill_mid_build_then_resume_gives_the_uninterrupted_map(reference, tm
     same_map(rio.load(out), reference)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", [pytest.param(signal.SIGINT, id="SIGINT"),  # SIGTERM: in process below
+                                 pytest.param(signal.SIGTERM, id="SIGTERM", marks=pytest.mark.slow)])
 def test_ctrl_c_and_sigterm_save_and_exit_cleanly(reference, tmp_path, sig):
     ckpt, out = tmp_path / "c.ckpt", tmp_path / "c.trm"
     proc = start(str(ckpt), str(out), "--rounds", str(ROUNDS), "--pause-round", "2")
