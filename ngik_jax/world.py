@@ -67,7 +67,9 @@ def move(robot, world: World, name: str, pos: Any = None, quat: Any = None) -> W
         mp[i] = p
     if quat is not None:
         qv = as_float64(quat, f"orientation of {name!r}")
-        if qv.shape != (4,) or not np.all(np.isfinite(qv)) or not 1e-9 <= np.linalg.norm(qv) < np.inf:
+        with np.errstate(over="ignore"):  # a norm that overflows is refused below
+            norm = np.linalg.norm(qv) if qv.shape == (4,) else 0.0
+        if qv.shape != (4,) or not np.all(np.isfinite(qv)) or not 1e-9 <= norm < np.inf:
             raise InvalidParameterError(f"orientation of {name!r} must be a finite nonzero (4,) quaternion")
-        mq[i] = qv / np.linalg.norm(qv)
+        mq[i] = qv / norm
     return World(jnp.asarray(mp, jnp.float32), jnp.asarray(mq, jnp.float32))
