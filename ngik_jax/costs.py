@@ -91,6 +91,19 @@ class CostValue(NamedTuple):
     feasible: jax.Array
 
 
+def _finite_as(a: Any, dtype: Any) -> bool:
+    """``a`` is numeric and stays finite once cast to ``dtype`` (float32 overflows at 3.4e38)."""
+    try:
+        x = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    if not np.all(np.isfinite(x)):
+        return False
+    if np.issubdtype(dtype, np.floating):
+        return bool(np.all(np.abs(x) <= np.finfo(dtype).max))
+    return True
+
+
 def _weight(value: Any, name: str) -> float:
     try:
         w = float(value)
@@ -98,8 +111,8 @@ def _weight(value: Any, name: str) -> float:
         raise InvalidParameterError(f"weight of term {name!r} must be a number, got {value!r}") from None
     if math.isnan(w):
         raise InvalidParameterError(f"weight of term {name!r} is NaN")
-    if w < 0 or math.isinf(w):
-        raise InvalidParameterError(f"weight of term {name!r} must be finite and >= 0, got {w}")
+    if w < 0 or math.isinf(w) or w > fr.F32_MAX:
+        raise InvalidParameterError(f"weight of term {name!r} must be finite (float32) and >= 0, got {w}")
     return w
 
 
@@ -210,8 +223,9 @@ class Cost:
             for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(out[name])):
                 if np.shape(a) != np.shape(b):
                     raise ShapeError(f"parameter of term {name!r} must have shape {np.shape(b)}, got {np.shape(a)}")
-                if not np.all(np.isfinite(np.asarray(a, dtype=np.float64))):
-                    raise InvalidParameterError(f"parameter of term {name!r} contains NaN or inf")
+                if not _finite_as(a, np.asarray(b).dtype):
+                    raise InvalidParameterError(f"parameter of term {name!r} contains NaN or inf "
+                                                f"(or values beyond its {np.asarray(b).dtype} range)")
             out[name] = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, jnp.asarray(b).dtype), p, out[name])
         return out
 
@@ -278,6 +292,10 @@ def compose(terms: Mapping[str, Term] | None = None, /, *, weights: Mapping[str,
       >>> float(v.total), float(v.terms["gate"]), bool(v.feasible)
       (11.0, 10.0, False)
     """
+    if terms is not None and not isinstance(terms, Mapping):
+        raise InvalidParameterError(f"terms must be a dict name -> Term, got {type(terms).__name__}")
+    if weights is not None and not isinstance(weights, Mapping):
+        raise InvalidParameterError(f"weights must be a dict term name -> weight, got {type(weights).__name__}")
     all_terms = dict(terms or {})
     for name, t in named.items():
         if name in all_terms:
@@ -383,7 +401,10 @@ def collision(robot, *, depth_weight: float = 0.0, margin: float = 0.0, ignore: 
     """
     if robot.npair == 0:
         raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs")
-    ignore = (ignore,) if isinstance(ignore, str) else tuple(ignore)
+    ignore = (ignore,) if isinstance(ignore, str) else ignore
+    if not isinstance(ignore, Sequence | set | frozenset) or not all(isinstance(n, str) for n in ignore):
+        raise InvalidParameterError(f"collision ignore must be a geom or body name or a list of them, got {ignore!r}")
+    ignore = tuple(ignore)
     mask = _pair_mask(robot, ignore)
     params = {
         "mask": jnp.asarray(mask),
@@ -423,6 +444,8 @@ def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: st
     f = robot.frame(frame)
     tgt = fr.point(robot, target, "position target")
     m = fr.mask3(mask, "position mask")
+    if not isinstance(shape, str):
+        raise InvalidParameterError(f"position shape must be 'point', 'box' or 'sphere', got {shape!r}")
     if shape == "point":
         half = jnp.zeros(3, jnp.float32)
     elif shape == "box":
