@@ -664,7 +664,9 @@ class Grower:
           seed: the build's seed (same seed, same map).
           progress: show a tqdm bar (nodes, coverage, success rate).
           checkpoint: file written atomically after every round (the roadmap,
-            the round index, the statistics); None: no checkpoint.
+            the round index, the statistics); None: no checkpoint. On several
+            hosts only process 0 writes it (put it on a shared file system
+            for every process to resume from it).
           resume: continue from ``checkpoint`` if it exists (same spec name,
             seed and map-shaping settings required; the stop rules may change).
           roadmap: grow into this roadmap (other maps are kept); default a new
@@ -784,6 +786,8 @@ class Grower:
         return rm, 0, 0, GrowStats()
 
     def _save(self, path, rm: Roadmap, seed: int, rnd: int, idle: int, stats: GrowStats) -> None:
+        if jax.process_index() != 0:
+            return  # several hosts (jax.distributed): every process holds the same map; process 0 writes it
         state: dict[str, Any] = {f"roadmap.{k}": v for k, v in roadmap_to_state(rm).items()}
         state.update({"grower.map": self.spec.name, "grower.seed": int(seed), "grower.round": int(rnd),
                       "grower.idle": int(idle), "grower.fingerprint": self.settings.fingerprint(),
