@@ -21,6 +21,12 @@ Conventions (documented departures from the paper's printed formulas):
 * home posture: weighted mean of squared motor offsets (rad^2);
 * collision: number of penetrating declared pairs (hard), plus an optional
   penetration-depth part.
+
+The examples build a two-link planar arm from a few lines of MJCF (a real
+robot is loaded the same way, or with :func:`ngik_jax.robots.icub`) and call
+a term's function directly, ``term.fn(poses, q, world, term.params)``; in
+practice terms are composed with :func:`compose` and evaluated by a
+:class:`~ngik_jax.Solver`. ``tests/test_doctests.py`` runs them.
 """
 
 from __future__ import annotations
@@ -65,6 +71,9 @@ class Term:
       hard: a pass/fail constraint: a posture is feasible only where this term is 0.
       needs_contacts: the term reads ``poses.contact_dist``.
       spec: JSON-able description (kind and arguments), stored with roadmaps.
+
+    Build terms with the constructors of this module or :func:`term`, not
+    directly.
     """
 
     fn: TermFn
@@ -136,7 +145,26 @@ def term(
 
 
 class Cost:
-    """A weighted sum of named cost terms, see :func:`compose`."""
+    """A weighted sum of named cost terms, see :func:`compose`.
+
+    Args:
+      terms: dict name -> :class:`Term` (non-empty, names non-empty strings).
+
+    Costs add up (``cost_a + cost_b``, term names must differ); weights and
+    parameters are validated data (:meth:`with_weights`, :meth:`with_params`)
+    that change without recompiling.
+
+    Example:
+      >>> import jax.numpy as jnp, ngik_jax as nj
+      >>> a = nj.compose(small=nj.costs.term(lambda poses, q, w, p: jnp.sum(q ** 2)))
+      >>> b = nj.compose(big=nj.costs.term(lambda poses, q, w, p: jnp.abs(q[0]), weight=5.0))
+      >>> cost = a + b
+      >>> cost
+      Cost(small*1, big*5)
+      >>> weights = cost.with_weights(big=0.5)
+      >>> float(cost.evaluate(None, jnp.array([2.0]), None, weights=weights).total)   # 4 + 0.5 * 2
+      5.0
+    """
 
     def __init__(self, terms: Mapping[str, Term]):
         if not terms:
@@ -157,6 +185,7 @@ class Cost:
 
     @property
     def terms(self) -> dict[str, Term]:
+        """The terms: dict name -> :class:`Term` (a copy)."""
         return dict(self._terms)
 
     @property
@@ -166,6 +195,7 @@ class Cost:
 
     @property
     def needs_contacts(self) -> bool:
+        """Whether some term reads contact distances (the kinematics must compute them)."""
         return any(t.needs_contacts for t in self._terms.values())
 
     @property
@@ -246,6 +276,7 @@ class Cost:
         return {n: dict(t.spec, weight=t.weight, hard=t.hard) for n, t in self._terms.items()}
 
     def __add__(self, other: Cost) -> Cost:
+        """The cost with the terms of both (names must not clash: InvalidParameterError)."""
         if not isinstance(other, Cost):
             return NotImplemented
         clash = set(self.names) & set(other.names)
@@ -323,6 +354,20 @@ def home_posture(robot, *, home: Any = None, weights: Any = None, weight: float 
       home: (n_motors,) home posture; default ``robot.home``.
       weights: (n_motors,) per-motor weights >= 0; default ``robot.home_weights``.
       weight: the term's weight.
+
+    Returns:
+      A soft :class:`Term` (rad^2).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> t = nj.costs.home_posture(arm, home=[0.0, 0.0], weights=[1.0, 3.0])
+      >>> round(float(t.fn(poses, np.array([0.2, 0.1]), None, t.params)), 4)   # (0.04 + 3 * 0.01) / 4
+      0.0175
     """
     n = robot.n_motors
     h = fr.vector(robot.home if home is None else home, "home posture", n)
@@ -380,6 +425,22 @@ def collision(robot, *, depth_weight: float = 0.0, margin: float = 0.0, ignore: 
         left out, e.g. ``("box",)`` while holding the box (one name may be
         given as a plain string).
       weight: the term's weight.
+
+    Returns:
+      A hard :class:`Term` that reads ``poses.contact_dist``.
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/>'
+      ...                     '<geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/></body>'
+      ...                     '<body name="ball" mocap="true" pos=".6 0 0"><geom size=".05"/></body>'
+      ...                     '</worldbody></mujoco>')
+      >>> t, q, world = nj.costs.collision(arm), np.zeros(1), nj.default_world(arm)
+      >>> float(t.fn(nj.forward(arm, q, world), q, world, t.params))
+      0.0
+      >>> world = nj.move(arm, world, "ball", pos=(0.2, 0.0, 0.0))     # onto the arm
+      >>> float(t.fn(nj.forward(arm, q, world), q, world, t.params))
+      1.0
     """
     if robot.npair == 0:
         raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs")
@@ -419,6 +480,27 @@ def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: st
         ``"sphere"`` (radius ``size``).
       size: see ``shape``.
       weight: the term's weight.
+
+    Returns:
+      A soft :class:`Term` (m^2); its params ``{"target", "mask", "half"}``
+      are data (a new target needs no recompile).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> point = nj.costs.position(arm, "tip", (0.5, 0.0, 0.0))
+      >>> round(float(point.fn(poses, q, None, point.params)), 4)              # (0.1 m)^2
+      0.01
+      >>> box = nj.costs.position(arm, "tip", (0.5, 0, 0), shape="box", size=(0.15, 0.1, 0.1))
+      >>> float(box.fn(poses, q, None, box.params))                            # inside the box
+      0.0
+      >>> plane = nj.costs.position(arm, "tip", (0.0, 0.0, 0.1), mask=(0, 0, 1))   # only the height
+      >>> round(float(plane.fn(poses, q, None, plane.params)), 4)
+      0.01
     """
     f = robot.frame(frame)
     tgt = fr.point(robot, target, "position target")
@@ -465,6 +547,21 @@ def orientation(robot, frame: str, *, axis: Any = (0, 0, 1), target: Any = (0, 0
       target: a fixed world direction (3,) or the name of another frame.
       target_axis: (3,) that frame's local axis, when ``target`` is a frame.
       weight: the term's weight.
+
+    Returns:
+      A soft :class:`Term`, in [0, 1].
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> along = nj.costs.orientation(arm, "tip", axis=(1, 0, 0), target=(1, 0, 0))
+      >>> across = nj.costs.orientation(arm, "tip", axis=(1, 0, 0), target=(0, 1, 0))
+      >>> float(along.fn(poses, q, None, along.params)), float(across.fn(poses, q, None, across.params))
+      (0.0, 0.5)
     """
     f = robot.frame(frame)
     ax = fr.vector(axis, "orientation axis", unit=True)
@@ -503,6 +600,24 @@ def pointing(robot, frame: str, target: Any, *, axis: Any = (0, 0, 1), distance:
       distance: hold this distance (m) to the target, or None.
       distance_weight: weight of the distance part.
       weight: the term's weight.
+
+    Returns:
+      A soft :class:`Term`: in [0, 1], plus the distance part (m^2) when
+      ``distance`` is given.
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> ahead = nj.costs.pointing(arm, "tip", (1.0, 0.0, 0.0), axis=(1, 0, 0))
+      >>> float(ahead.fn(poses, q, None, ahead.params))                     # the tip's x axis points at it
+      0.0
+      >>> near = nj.costs.pointing(arm, "tip", (1.0, 0.0, 0.0), axis=(1, 0, 0), distance=0.2)
+      >>> round(float(near.fn(poses, q, None, near.params)), 4)             # 100 * (0.4 - 0.2)^2
+      4.0
     """
     f = robot.frame(frame)
     tgt = fr.point(robot, target, "pointing target")
@@ -540,6 +655,20 @@ def repel(robot, a: str, b: Any, *, min_distance: float, mask: Any = (1, 1, 1), 
       min_distance: ``d`` (m), > 0.
       mask: (3,) 0/1 world axes the distance is measured along.
       weight: the term's weight.
+
+    Returns:
+      A soft :class:`Term`, in [0, 1].
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> t = nj.costs.repel(arm, "tip", (0.5, 0.0, 0.0), min_distance=0.2)
+      >>> round(float(t.fn(poses, q, None, t.params)), 4)                   # 0.1 m apart: (0.2 - 0.1) / 0.2
+      0.5
     """
     fa = robot.frame(a)
     pb = fr.point(robot, b, "repel point")

@@ -91,6 +91,29 @@ class Robot:
       kinematics: ``"tree"`` (the library's level-parallel pass, hinge and slide
         joints) or ``"mjx"`` (MJX's kinematics).
       model_hash: SHA-256 of the kinematics, geometry and coupling.
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('''
+      ... <mujoco model="arm">
+      ...   <compiler angle="radian"/>
+      ...   <worldbody>
+      ...     <body name="upper"><joint name="shoulder" axis="0 0 1" range="-2 2"/>
+      ...       <geom name="upper" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
+      ...       <body name="fore" pos=".3 0 0"><joint name="elbow" axis="0 0 1"/>
+      ...         <geom name="fore" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
+      ...         <site name="tip" pos=".3 0 0"/>
+      ...       </body>
+      ...     </body>
+      ...     <body name="ball" mocap="true" pos=".5 .3 0"><geom name="ball" size=".05"/></body>
+      ...   </worldbody>
+      ... </mujoco>''')
+      >>> arm.name, arm.n_motors, arm.motor_names, arm.mocap_names
+      ('arm', 2, ('shoulder', 'elbow'), ('ball',))
+      >>> arm.lower.tolist(), arm.upper.tolist()       # the joint range; unlimited hinges get [-pi, pi]
+      ([-2.0, -3.141592653589793], [2.0, 3.141592653589793])
+      >>> arm.frame("tip"), arm.motor("elbow"), arm.npair, arm.pairs.names   # the ball against both links
+      (0, 1, 2, ('ball|upper', 'ball|fore'))
     """
 
     name: str
@@ -122,14 +145,17 @@ class Robot:
 
     @property
     def n_frames(self) -> int:
+        """Number of frames (sites, then bodies) in :class:`~ngik_jax.Poses`."""
         return len(self.frame_names)
 
     @property
     def n_sites(self) -> int:
+        """Number of sites (the first frames)."""
         return self.mj_model.nsite
 
     @property
     def npair(self) -> int:
+        """Number of declared contact pairs (the length of ``Poses.contact_dist``)."""
         return len(self.pairs.geom1)
 
     @property
@@ -364,6 +390,33 @@ def load_robot(
     Raises:
       ModelError: the file is missing or malformed, or has nothing to move.
       ShapeError, InvalidParameterError: bad limits, home or coupling.
+
+    Example:
+      A two-joint arm whose motors are its hinges (the default), and the same
+      model with one motor driving both joints through a coupling
+      ``qpos = A @ q + b`` (limits are then given explicitly):
+
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('''
+      ... <mujoco model="arm">
+      ...   <compiler angle="radian"/>
+      ...   <worldbody>
+      ...     <body name="upper"><joint name="shoulder" axis="0 0 1" range="-2 2"/>
+      ...       <geom name="upper" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
+      ...       <body name="fore" pos=".3 0 0"><joint name="elbow" axis="0 0 1"/>
+      ...         <geom name="fore" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
+      ...         <site name="tip" pos=".3 0 0"/>
+      ...       </body>
+      ...     </body>
+      ...     <body name="ball" mocap="true" pos=".5 .3 0"><geom name="ball" size=".05"/></body>
+      ...   </worldbody>
+      ... </mujoco>''')
+      >>> arm.motor_names, arm.contacts, arm.kinematics
+      (('shoulder', 'elbow'), 'primitive', 'tree')
+      >>> one = nj.load_robot(arm.mj_model, coupling=(["both"], [[1.0], [0.5]], [0.0, 0.0]),
+      ...                     lower=[-1.0], upper=[1.0], name="one motor")
+      >>> one.n_motors, one.qpos(np.array([0.4])).tolist()
+      (1, [0.4, 0.2])
     """
     m, stem = _compile(source)
     default_coupling, dlo, dhi = _identity_coupling(m)

@@ -3,7 +3,12 @@
 A task function maps one kinematics pass to a vector ``t`` (its dimension
 ``dim`` is the task space's ``m``); roadmaps cover a user-defined task space
 with postures. Several concatenate into one task space with :func:`concat`.
-Like cost terms, each is a pure function ``fn(poses, q, world, params)``.
+Like cost terms, each is a pure function ``fn(poses, q, world, params)``;
+calling a :class:`TaskFn` gives its (dim,) float32 vector.
+
+The examples use a two-link planar arm built from a few lines of MJCF, bent
+at the elbow; ``tests/test_doctests.py`` runs them. The ``+ 0.0`` only turns a
+printed ``-0.0`` into ``0.0``.
 """
 
 from __future__ import annotations
@@ -32,6 +37,9 @@ class TaskFn:
       params: pytree of arrays handed to ``fn``.
       labels: one name per task coordinate.
       spec: JSON-able description, stored with roadmaps.
+
+    Calling it, ``task(poses, q, world, params=None)``, returns the (dim,)
+    float32 task vector (``params`` defaults to :attr:`params`).
     """
 
     fn: Callable[..., jax.Array]
@@ -47,7 +55,24 @@ class TaskFn:
 
 def task(fn: Callable[..., jax.Array], dim: int, params: Any = None, *, labels: Sequence[str] = (),
          spec: dict | None = None) -> TaskFn:
-    """Wrap a user's JAX function ``fn(poses, q, world, params) -> (dim,)`` as a task function."""
+    """Wrap a user's JAX function ``fn(poses, q, world, params) -> (dim,)`` as a task function.
+
+    Args:
+      fn: the function (JAX, pure); ``params`` is handed to it.
+      dim: the task dimension m (>= 1).
+      params: pytree of arrays for ``fn``.
+      labels: one name per coordinate; default ``t0, t1, ...``.
+      spec: JSON-able description; default ``{"kind": "custom"}``.
+
+    Returns:
+      The :class:`TaskFn`.
+
+    Example:
+      >>> import jax.numpy as jnp, numpy as np, ngik_jax as nj
+      >>> twice = nj.tasks.task(lambda poses, q, w, p: p * q, 2, 2.0, labels=["a", "b"])
+      >>> np.asarray(twice(None, jnp.array([0.5, 1.0]), None)).tolist(), twice.labels
+      ([1.0, 2.0], ('a', 'b'))
+    """
     if not callable(fn):
         raise InvalidParameterError(f"a task function needs a callable, got {type(fn).__name__}")
     if not isinstance(dim, (int, np.integer)) or dim < 1:
@@ -79,6 +104,20 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
       frame: a site or body name.
       mask: (3,) 0/1: which coordinates form the task vector.
       relative_to: express the position relative to this frame (origin and axes).
+
+    Returns:
+      A :class:`TaskFn` of dimension ``sum(mask)`` (m).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> xy = nj.tasks.position(arm, "tip", mask=(1, 1, 0))
+      >>> np.asarray(xy(poses, q, None), float).round(3).tolist(), xy.labels
+      ([0.3, 0.3], ('tip.x', 'tip.y'))
     """
     f, ref, sel = robot.frame(frame), _ref(robot, relative_to), _select(mask)
 
@@ -91,7 +130,29 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
 
 
 def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1), relative_to: str | None = None) -> TaskFn:
-    """A body axis as a unit vector (world or another frame's coordinates), masked."""
+    """A body axis as a unit vector (world or another frame's coordinates), masked.
+
+    Args:
+      robot: the robot.
+      frame: a site or body name.
+      axis: (3,) the axis in the frame's local coordinates.
+      mask: (3,) 0/1: which coordinates of the unit vector form the task vector.
+      relative_to: express it in this frame's axes; None: world axes.
+
+    Returns:
+      A :class:`TaskFn` of dimension ``sum(mask)`` (unitless, in [-1, 1]).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> pointing = nj.tasks.rotation(arm, "tip", axis=(1, 0, 0))
+      >>> (np.asarray(pointing(poses, q, None), float).round(3) + 0.0).tolist()   # the forearm points along +y
+      [0.0, 1.0, 0.0]
+    """
     f, ref, sel = robot.frame(frame), _ref(robot, relative_to), _select(mask)
     ax = fr.vector(axis, "rotation axis", unit=True)
 
@@ -107,6 +168,25 @@ def distance(robot, a: str, b: Any) -> TaskFn:
 
     ``b`` may be a frame name (world objects are mocap bodies, hence frames) or a
     fixed (3,) point.
+
+    Args:
+      robot: the robot.
+      a: a frame name.
+      b: another frame name, or a (3,) point in meters.
+
+    Returns:
+      A :class:`TaskFn` of dimension 1 (m).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> reach = nj.tasks.distance(arm, "tip", (0.0, 0.0, 0.0))
+      >>> np.asarray(reach(poses, q, None), float).round(3).tolist()                # |(0.3, 0.3)|
+      [0.424]
     """
     fa, pb = robot.frame(a), fr.point(robot, b, "distance point")
 
@@ -128,6 +208,20 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
       a, b: frame names or fixed (3,) points.
       axes: two distinct axis indices (0=x, 1=y, 2=z) spanning the plane.
       relative_to: optional frame whose axes are used.
+
+    Returns:
+      A :class:`TaskFn` of dimension 1 (rad, in (-pi, pi]).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> bearing = nj.tasks.angle(arm, (0.0, 0.0, 0.0), "tip", axes=(0, 1))
+      >>> np.asarray(bearing(poses, q, None), float).round(3).tolist()              # 45 degrees
+      [0.785]
     """
     try:
         given = tuple(axes)
@@ -152,7 +246,26 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
 
 def motor(robot, names: Sequence[str] | str) -> TaskFn:
-    """Motor values themselves as task coordinates (e.g. one finger angle), radians."""
+    """Motor values themselves as task coordinates (e.g. one finger angle), radians.
+
+    Args:
+      robot: the robot.
+      names: one motor name or a list of them.
+
+    Returns:
+      A :class:`TaskFn` of dimension ``len(names)`` (rad, or m for slides).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> elbow = nj.tasks.motor(arm, "j1")
+      >>> np.asarray(elbow(poses, q, None), float).round(3).tolist(), elbow.labels
+      ([1.571], ('j1',))
+    """
     names = [names] if isinstance(names, str) else list(names)
     if not names:
         raise InvalidParameterError("motor task needs at least one motor name")
@@ -165,7 +278,28 @@ def motor(robot, names: Sequence[str] | str) -> TaskFn:
 
 
 def concat(*tasks: TaskFn) -> TaskFn:
-    """Concatenate task functions into one task space."""
+    """Concatenate task functions into one task space.
+
+    Args:
+      *tasks: one or more :class:`TaskFn`.
+
+    Returns:
+      A :class:`TaskFn` of the summed dimension; its params are the tuple of
+      the parts' params, its labels the parts' labels in order.
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
+      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> poses = nj.forward(arm, q, contacts=False)
+      >>> both = nj.tasks.concat(nj.tasks.position(arm, "tip", mask=(1, 1, 0)), nj.tasks.motor(arm, "j1"))
+      >>> both.dim, both.labels
+      (3, ('tip.x', 'tip.y', 'j1'))
+      >>> np.asarray(both(poses, q, None), float).round(3).tolist()
+      [0.3, 0.3, 1.571]
+    """
     if not tasks or not all(isinstance(t, TaskFn) for t in tasks):
         raise InvalidParameterError("concat needs one or more TaskFn")
     dims = [t.dim for t in tasks]

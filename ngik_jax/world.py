@@ -23,6 +23,10 @@ class World(NamedTuple):
     Attributes:
       mocap_pos: (n_objects, 3) positions, meters, world frame.
       mocap_quat: (n_objects, 4) orientations as unit quaternions (w, x, y, z).
+
+    Rows follow :attr:`Robot.mocap_names <ngik_jax.Robot.mocap_names>`; build one
+    with :func:`default_world` and change it with :func:`move`. Batched worlds
+    (one per problem) carry a leading axis.
     """
 
     mocap_pos: Any
@@ -30,7 +34,25 @@ class World(NamedTuple):
 
 
 def default_world(robot) -> World:
-    """The world as written in the model file (objects at their MJCF poses)."""
+    """The world as written in the model file (objects at their MJCF poses).
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot`.
+
+    Returns:
+      A :class:`World` of float32 arrays, (n_objects, 3) and (n_objects, 4)
+      (zero rows for a model without mocap bodies).
+
+    Example:
+      >>> import ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/>'
+      ...                     '<geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/></body>'
+      ...                     '<body name="ball" mocap="true" pos=".6 0 0"><geom size=".05"/></body>'
+      ...                     '</worldbody></mujoco>')
+      >>> world = nj.default_world(arm)
+      >>> arm.mocap_names, world.mocap_pos.tolist(), world.mocap_quat.tolist()
+      (('ball',), [[0.6000000238418579, 0.0, 0.0]], [[1.0, 0.0, 0.0, 0.0]])
+    """
     m = robot.mj_model
     pos = np.zeros((m.nmocap, 3))
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (m.nmocap, 1))
@@ -52,9 +74,27 @@ def move(robot, world: World, name: str, pos: Any = None, quat: Any = None) -> W
       pos: (3,) new position in meters, or None to keep it.
       quat: (4,) new orientation (w, x, y, z), or None to keep it.
 
+    Returns:
+      The new :class:`World` (float32); ``world`` itself is unchanged. The
+      quaternion is normalised.
+
     Raises:
       UnknownNameError: no such object (the message lists them).
       ShapeError, InvalidParameterError: bad pose values.
+
+    Example:
+      >>> import ngik_jax as nj
+      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/>'
+      ...                     '<geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/></body>'
+      ...                     '<body name="ball" mocap="true" pos=".6 0 0"><geom size=".05"/></body>'
+      ...                     '</worldbody></mujoco>')
+      >>> world = nj.move(arm, nj.default_world(arm), "ball", pos=(0.3, 0.2, 0.0), quat=(0, 0, 0, 2))
+      >>> world.mocap_pos.tolist(), world.mocap_quat.tolist()
+      ([[0.30000001192092896, 0.20000000298023224, 0.0]], [[0.0, 0.0, 0.0, 1.0]])
+      >>> nj.move(arm, world, "bal", pos=(0, 0, 0))
+      Traceback (most recent call last):
+      ...
+      ngik_jax.errors.UnknownNameError: unknown world object (mocap body) 'bal'; did you mean 'ball'?
     """
     i = robot.mocap(name)
     mp, mq = np.array(world.mocap_pos), np.array(world.mocap_quat)
