@@ -504,6 +504,14 @@ class Roadmap:
 
         Raises:
           ShapeError, InvalidParameterError, UnknownNameError.
+
+        Example:
+          >>> rm = Roadmap(["j0", "j1"])
+          >>> rm.add_map("line", task_dim=1, spacing=0.5)
+          >>> rm.add_nodes([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]], [[0.0], [0.5], [1.0]], [0.1, 0.2, 0.3]).tolist()
+          [0, 1, 2]
+          >>> rm.tasks("line")[:, 0].tolist(), rm.costs().tolist()
+          ([0.0, 0.5, 1.0], [0.1, 0.2, 0.3])
         """
         name = self._map_for_add(map)
         q = as_float_array(q, (None, self.n_dof), "q")
@@ -757,6 +765,14 @@ class Roadmap:
 
         Raises:
           PlanningError: no nodes to search (e.g. empty map).
+
+        Example:
+          >>> rm = Roadmap(["j0", "j1"])
+          >>> rm.add_map("line", task_dim=1)
+          >>> _ = rm.add_nodes([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]], [[0.0], [0.5], [1.0]], [0.0, 0.0, 0.0])
+          >>> ids, dist = rm.nearest_task([0.6], 2, "line")
+          >>> ids.tolist(), dist.round(3).tolist()
+          ([1, 2], [0.1, 0.4])
         """
         m = self.tasks(map).shape[1]
         t = np.asarray(t, dtype=np.float64)
@@ -906,6 +922,18 @@ class Roadmap:
 
         Returns:
           The number of edges added.
+
+        Example:
+          >>> rm = Roadmap(["j0", "j1"])
+          >>> rm.add_map("reach", task_dim=2)
+          >>> rm.add_map("grasp", task_dim=1)
+          >>> _ = rm.add_nodes([[0.0, 0.0], [0.2, 0.0]], [[0.0, 0.0], [0.2, 0.0]], [0.0, 0.0], map="reach")
+          >>> _ = rm.add_nodes([[0.3, 0.1], [0.9, 0.9]], [[1.0], [2.0]], [0.0, 0.0], map="grasp")
+          >>> free = lambda qa, qb: np.ones(len(qa), bool)
+          >>> rm.connect_maps(1, free, max_length=0.2)          # only the near pair: node 1 -- node 2
+          1
+          >>> rm.graph.edges[1, 2]["map"] == CROSS
+          True
         """
         k = check_positive_int(k, "k")
         max_length = check_max_length(max_length)
@@ -963,6 +991,17 @@ class Roadmap:
           ModelMismatchError: other is for another model.
           InvalidParameterError: a map name clash with a different description,
             or ``other is self``.
+
+        Example:
+          >>> a, b = Roadmap(["j0"], model_hash="h"), Roadmap(["j0"], model_hash="h")
+          >>> a.add_map("left", task_dim=1)
+          >>> b.add_map("right", task_dim=1)
+          >>> _ = a.add_node([0.0], [0.0], 0.0)
+          >>> _ = b.add_nodes([[1.0], [2.0]], [[1.0], [2.0]], [0.0, 0.0])
+          >>> b.connect_knn(1, lambda qa, qb: np.ones(len(qa), bool))
+          1
+          >>> a.merge(b).tolist(), a.map_names, a.num_edges
+          ([1, 2], ('left', 'right'), 1)
         """
         if other is self:
             raise InvalidParameterError("cannot merge a roadmap into itself")

@@ -68,6 +68,14 @@ def world_key_from_arrays(*arrays: Any) -> bytes:
     Returns:
       A 32-byte SHA-256 digest: equal arrays give equal keys, any change of
       a value gives another key.
+
+    Example:
+      >>> obstacle = np.array([[0.3, 0.0, 0.1]])
+      >>> key = world_key_from_arrays(obstacle)
+      >>> key == world_key_from_arrays(obstacle.copy()), key == world_key_from_arrays(obstacle + 0.01)
+      (True, False)
+      >>> len(key)
+      32
     """
     h = hashlib.sha256()
     for a in arrays:
@@ -172,6 +180,18 @@ class Planner:
       >>> plan = Planner(rm, free, k_connect=1).plan([0.0, 0.0], 2)
       >>> plan.nodes
       (0, 1, 2)
+
+      A world where the segment from node 1 to node 2 is blocked (its midpoint
+      comes too close to an obstacle at (0.75, 0.05)); the goal is now a point
+      of the map's task space, and there is no way round:
+
+      >>> def checker(qa, qb, world_key):
+      ...     mid = (qa + qb) / 2
+      ...     return np.linalg.norm(mid - np.asarray(world_key), axis=1) > 0.05
+      >>> Planner(rm, checker, k_connect=1).plan([0.0, 0.0], [1.0], map="line", world_key=(0.75, 0.05))
+      Traceback (most recent call last):
+      ...
+      ngik_jax.errors.PlanningError: no collision-free path to node 2 in this world: ...
     """
 
     def __init__(
