@@ -211,6 +211,12 @@ class Cost:
     def with_weights(self, weights: Mapping[str, float] | None = None, **kw: float) -> dict:
         """Validated weights (defaults updated with the given ones), as data for :meth:`evaluate`.
 
+        Args:
+          weights: dict term name -> weight (>= 0, finite); or pass them as keywords.
+
+        Returns:
+          dict name -> float32 scalar for every term (the defaults where not given).
+
         Raises:
           UnknownNameError: a name that is not a term of this cost.
           InvalidParameterError: a NaN, infinite or negative weight.
@@ -225,6 +231,14 @@ class Cost:
 
     def with_params(self, params: Mapping[str, Any] | None = None, **kw: Any) -> dict:
         """Parameters with some terms' pytrees replaced (same structure and shapes).
+
+        Args:
+          params: dict term name -> a whole new params pytree for that term (the
+            same structure and shapes as :attr:`params`; e.g.
+            ``dict(cost.params["reach"], target=new_target)``); or keywords.
+
+        Returns:
+          dict name -> params for every term, cast to the defaults' dtypes.
 
         Raises:
           UnknownNameError: not a term of this cost; ShapeError: another structure or shape.

@@ -49,6 +49,12 @@ class TaskFn:
     spec: dict = field(default_factory=dict)
 
     def __call__(self, poses, q, world, params: Any = None) -> jax.Array:
+        """The (dim,) float32 task vector at one posture (a JAX function).
+
+        Args:
+          poses: the :class:`~ngik_jax.Poses` of ``q``; q: (n_motors,) the posture;
+          world: the :class:`~ngik_jax.World`; params: default :attr:`params`.
+        """
         out = self.fn(poses, q, world, self.params if params is None else params)
         return jnp.reshape(jnp.asarray(out, jnp.float32), (self.dim,))
 
