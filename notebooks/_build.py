@@ -1,0 +1,917 @@
+"""Write the tutorial notebooks (``notebooks/NN_*.ipynb``) from the cells below.
+
+Run ``python notebooks/_build.py`` after editing; the notebooks are written
+with their outputs stripped and execution counts null (the test suite checks
+that, and executes every notebook at ``NGIK_NOTEBOOK_SIZE=tiny``).
+
+Every notebook opens with the same two cells: one that installs the library
+in a fresh Colab runtime (and does nothing elsewhere), and one that picks the
+problem sizes: ``NGIK_NOTEBOOK_SIZE`` = ``tiny`` (the tests), ``cpu`` (the
+default on a CPU: a few minutes) or ``gpu`` (the default when JAX sees a GPU).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+HERE = Path(__file__).resolve().parent
+
+INSTALL = '''\
+# In a fresh Colab runtime, install ngik-jax first; anywhere else this cell does nothing.
+# (Set NGIK_JAX_SOURCE to the pip spec of your copy, e.g. "git+https://<host>/<you>/ngik-jax.git".)
+import importlib.util, os, subprocess, sys
+if importlib.util.find_spec("google.colab") and not importlib.util.find_spec("ngik_jax"):
+    source = os.environ.get("NGIK_JAX_SOURCE", "ngik-jax")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", source], check=True)'''
+
+SETUP = '''\
+import os, time
+from pathlib import Path
+
+import jax
+import numpy as np
+import matplotlib.pyplot as plt
+from IPython.display import Image, display
+
+import ngik_jax as nj
+
+# Problem sizes: "tiny" (what the tests run), "cpu" (a few minutes on a laptop) or "gpu".
+SIZE = os.environ.get("NGIK_NOTEBOOK_SIZE") or ("gpu" if jax.default_backend() == "gpu" else "cpu")
+OUT = Path(os.environ.get("NGIK_NOTEBOOK_OUT", "trm_out")) / "{name}"   # pictures go here (git ignores trm_out/)
+OUT.mkdir(parents=True, exist_ok=True)
+print(f"JAX {{jax.__version__}} on {{jax.default_backend()}} ({{jax.devices()[0].device_kind}}); size {{SIZE!r}}")'''
+
+
+def nb(name: str, cells: list[tuple[str, str]]) -> nbformat.NotebookNode:
+    book = new_notebook()
+    book.metadata = {
+        "kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"},
+        "language_info": {"name": "python"},
+        "colab": {"provenance": []},
+    }
+    all_cells = [cells[0], ("code", INSTALL), ("code", SETUP.format(name=name))] + cells[1:]
+    for i, (kind, text) in enumerate(all_cells):
+        cell = new_markdown_cell(text) if kind == "md" else new_code_cell(text)
+        cell.id = f"{name[:2]}-{i:02d}"   # stable ids: regenerating gives the same file
+        book.cells.append(cell)
+    return book
+
+
+def md(text: str) -> tuple[str, str]:
+    return ("md", text.strip("\n"))
+
+
+def code(text: str) -> tuple[str, str]:
+    return ("code", text.strip("\n"))
+
+
+# --------------------------------------------------------------------------- #
+# The cost every notebook that solves one iCub posture uses: the same terms in
+# the same order, the same population and budget, so the persistent compile
+# cache serves 00, 01 and 06 with one compile.
+# --------------------------------------------------------------------------- #
+QUICK_COST = '''\
+target = np.array([0.25, 0.15, 0.12])                         # m, world frame, above the table
+cost = nj.compose(
+    home=nj.costs.home_posture(robot, weight=20.0),              # rad^2, weighted mean over the motors
+    collision=nj.costs.collision(robot, weight=10.0),            # hard: number of penetrating pairs
+    reach=nj.costs.position(robot, "l_palm", target, weight=1e4),  # m^2
+    upright=nj.costs.orientation(robot, "l_palm", axis=(0, 1, 0), target=(0, 0, 1), weight=2.0),  # thumb up
+    look=nj.costs.pointing(robot, "gaze", "l_palm"),             # the eyes on the hand
+)
+SOLVE = {"tiny": dict(popsize=16, max_evals=480), "cpu": dict(popsize=100, max_evals=20_000),
+         "gpu": dict(popsize=300, max_evals=60_000)}[SIZE]
+solver = nj.Solver(robot, cost, "xnes", **SOLVE)
+cost'''
+
+RENDER = {"tiny": "(160, 120)", "cpu": "(480, 360)", "gpu": "(480, 360)"}
+
+# --------------------------------------------------------------------------- 00
+N00 = [
+    md('''
+# 00 Quickstart: one posture of the iCub
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+(upload this notebook, or open it from your copy of the repository)
+
+`ngik-jax` finds postures of high-DOF robots by minimising a cost you write as
+JAX functions, with the xNES evolution strategy over whole populations of
+postures (NGIK, the IK solver of *Task-Relevant Roadmaps*, Stollenga et al.,
+IROS 2013). This notebook loads the 41-motor iCub upper body, composes a cost,
+solves one posture and renders it. It runs in about a minute on a CPU (most of
+it is compiling the solver once; the compiled code is cached on disk, so a second
+run skips it).
+'''),
+    md('''
+## Load the robot
+
+`nj.robots.icub(scene)` loads the iCub in one of its scenes (`empty`, `table`,
+`box`, `loop`, `obstacle`). Postures live in *motor space*: 41 numbers, radians.
+World objects (the table) are MuJoCo mocap bodies, so moving them is data.
+'''),
+    code('''
+robot = nj.robots.icub("table")
+world = nj.default_world(robot)
+print(robot.name, "-", robot.n_motors, "motors,", robot.npair, "contact pairs, world objects:", robot.mocap_names)
+print("first motors:", robot.motor_names[:6])
+'''),
+    md('''
+## Kinematics
+
+`nj.forward(robot, q, world)` is one kinematics pass (a JAX function: `jit` and
+`vmap` it): positions and rotations of every site and body (*frames*), geom
+poses, and the distances of the declared contact pairs. `nj.make_forward` is its
+compiled, batched form: postures (B, 41) in, `Poses` with a leading axis B out.
+'''),
+    code('''
+fk = nj.make_forward(robot)
+poses = fk(robot.home[None], world)
+palm = poses.frame_pos[0, robot.frame("l_palm")]
+print("left palm at home:", np.round(np.asarray(palm), 3), "m")
+closest = int(np.argmin(poses.contact_dist[0]))
+print(f"closest contact pair at home: {robot.pairs.names[closest]}, {float(poses.contact_dist[0, closest]):.3f} m")
+'''),
+    md('''
+## Compose a cost
+
+A cost is a weighted sum of named terms (the paper's Table I). Weights and
+targets are *data*: changing them later does not recompile anything. The
+`Solver` binds the robot, the cost and an optimizer (xNES, the paper's NGIK).
+'''),
+    code(QUICK_COST),
+    md('''
+`cost.evaluate(poses, q, world)` is a JAX function of one posture;
+`solver.evaluate(Q)` is its compiled, batched form (NumPy out).
+'''),
+    code('''
+value = solver.evaluate(robot.home[None])
+print("total at home:", float(value.total[0]), "feasible:", bool(value.feasible[0]))
+for name in cost.names:
+    print(f"  {name:10s} raw {value.raw[name][0]:9.4f}   weighted {value.terms[name][0]:9.4f}")
+'''),
+    md('''
+## Solve
+
+The whole xNES run (sampling, kinematics, ranking, updates, stop rule) is one
+`lax.while_loop` on the device.
+'''),
+    code('''
+t0 = time.perf_counter()
+res = solver.solve(robot.home, seed=0)
+print(f"first solve (includes the compile): {time.perf_counter() - t0:.1f} s")
+print(f"cost {float(res.cost):.4f}, feasible {bool(res.feasible)}, {int(res.n_evals)} evaluations, "
+      f"stopped by {res.stop_reason_name()}")
+print("palm error:", 1e3 * np.sqrt(float(res.terms['reach']) / 1e4), "mm")
+'''),
+    code('''
+fig, ax = plt.subplots(figsize=(5, 3))
+ax.semilogy(res.history_evals, res.history_cost)
+ax.set(xlabel="evaluations", ylabel="best cost", title="xNES on the reach cost")
+plt.show()
+'''),
+    md('''
+A new target is new data for the same compiled solver: no compile this time.
+`params` replaces a term's parameters (same structure and shapes).
+'''),
+    code('''
+new_target = np.array([0.30, 0.05, 0.15])
+t0 = time.perf_counter()
+res2 = solver.solve(robot.home, seed=0, params={"reach": dict(cost.params["reach"], target=new_target)})
+print(f"second solve: {time.perf_counter() - t0:.2f} s, cost {float(res2.cost):.4f}")
+'''),
+    md('''
+## Render
+
+`roadmap.render` draws with MuJoCo's offscreen renderer when an OpenGL context
+can be made (EGL, OSMesa) and falls back to matplotlib otherwise, so pictures
+always come out. The red spheres mark the targets.
+'''),
+    code(f'''
+from roadmap import render
+
+print("render backend:", render.render_backend())
+png = OUT / "quickstart.png"
+render.render_postures(robot, np.stack([robot.home, res.q, res2.q]), png, world=world,
+                       labels=["home", "target 1", "target 2"], targets=[target, new_target],
+                       size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
+display(Image(filename=str(png)))
+'''),
+    md('''
+Next: `01_costs_and_tasks` (every cost term and task function), `02_optimizers`
+(xNES against the baselines), `03_roadmaps` (maps and planning).
+'''),
+]
+
+# --------------------------------------------------------------------------- 01
+N01 = [
+    md('''
+# 01 Cost terms and task functions
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+
+Every cost term of `nj.costs` (the paper's Table I), every task function of
+`nj.tasks` (Table II), a term and a task of your own, and hard versus soft
+constraints. Units: meters and radians; the world frame is x forward, y left,
+z up; the palm site's z axis is its normal, x points to the fingers.
+'''),
+    code('''
+robot = nj.robots.icub("table")
+world = nj.default_world(robot)
+raised = np.array(robot.home)
+raised[robot.motor("l_shoulder_pitch")] = -1.4       # the left arm raised forward
+raised[robot.motor("l_shoulder_roll")] = 1.2
+Q = np.stack([robot.home, raised])
+'''),
+    md('''
+## The terms
+
+Each constructor resolves names once on the host and returns a `Term`: a pure
+function `fn(poses, q, world, params)` with its parameters, default weight and
+whether it is *hard* (a pass/fail constraint).
+
+| term | value | units |
+|---|---|---|
+| `home_posture` | weighted mean of `(q - home)^2` | rad^2 |
+| `collision` | number of penetrating declared pairs (+ optional depth) | count (hard) |
+| `position` | squared distance outside a point, box or sphere, axes maskable | m^2 |
+| `orientation` | `(1 - u.v)/2` between a body axis and a direction or another axis | 0..1 |
+| `pointing` | `(1 - u.w)/2`, `w` toward a point or body (+ optional distance) | 0..1 (+ m^2) |
+| `repel` | `max(0, d - |p_a - p_b|)/d` | 0..1 |
+
+A term of your own is any JAX function with the same signature, wrapped with
+`nj.costs.term`. Here: the right palm kept at least 10 cm above the table top
+(z = 0), as a hard constraint.
+'''),
+    code('''
+import jax.numpy as jnp
+
+r_palm = robot.frame("r_palm")          # resolve the name once, outside the function
+
+def below_height(poses, q, world, min_height):
+    return jnp.maximum(0.0, min_height - poses.frame_pos[r_palm, 2])    # m, zero when high enough
+
+above = nj.costs.term(below_height, 0.10, hard=True)
+
+catalogue = nj.compose(
+    home=nj.costs.home_posture(robot),
+    collision=nj.costs.collision(robot, depth_weight=10.0),
+    point=nj.costs.position(robot, "l_palm", (0.25, 0.15, 0.12)),
+    box=nj.costs.position(robot, "l_palm", (0.25, 0.15, 0.12), shape="box", size=(0.05, 0.05, 0.02)),
+    sphere=nj.costs.position(robot, "l_palm", (0.25, 0.15, 0.12), shape="sphere", size=0.05),
+    plane=nj.costs.position(robot, "l_palm", (0.0, 0.0, 0.12), mask=(0, 0, 1)),     # only the height
+    palm_down=nj.costs.orientation(robot, "l_palm", axis=(0, 0, 1), target=(0, 0, -1)),
+    palms_parallel=nj.costs.orientation(robot, "l_palm", axis=(0, 0, 1), target="r_palm", target_axis=(0, 0, -1)),
+    look=nj.costs.pointing(robot, "gaze", "l_palm"),
+    look_at_20cm=nj.costs.pointing(robot, "gaze", (0.3, 0.0, 0.1), distance=0.2),
+    apart=nj.costs.repel(robot, "l_palm", "r_palm", min_distance=0.25),
+    above_table=above,
+)
+print(catalogue)
+print("hard terms:", catalogue.hard_names)
+'''),
+    md('''
+`Solver.evaluate` runs the composed cost on a batch of postures (one compiled
+call) and returns every term's raw and weighted value.
+'''),
+    code('''
+values = nj.Solver(robot, catalogue).evaluate(Q)
+print(f"{'term':16s}{'home':>12s}{'arm raised':>12s}")
+for name in catalogue.names:
+    print(f"{name:16s}{values.raw[name][0]:12.4f}{values.raw[name][1]:12.4f}")
+print("feasible:", values.feasible)
+'''),
+    md('''
+## Task functions
+
+A task function maps a posture to a point of a *task space* (what a roadmap
+covers): positions, axes, distances, angles, motor values, and their
+concatenation. Like terms, they are pure JAX functions of one kinematics pass.
+'''),
+    code('''
+task = nj.tasks.concat(
+    nj.tasks.position(robot, "l_palm", mask=(1, 1, 0)),                   # (x, y) of the palm, m
+    nj.tasks.position(robot, "l_palm", relative_to="head"),               # in the head's frame
+    nj.tasks.rotation(robot, "l_palm", axis=(0, 0, 1)),                   # the palm normal
+    nj.tasks.distance(robot, "l_palm", "r_palm"),                         # m
+    nj.tasks.angle(robot, "r_palm", "l_palm", axes=(1, 2)),               # rad, in the y-z plane
+    nj.tasks.motor(robot, ["l_elbow", "torso_yaw"]),                      # rad
+    nj.tasks.task(lambda poses, q, w, p: q[:1] * 2.0, 1, labels=["twice q0"]),   # your own
+)
+fk = jax.jit(jax.vmap(lambda q: task(nj.forward(robot, q, world, contacts=False), q, world)))
+T = np.asarray(fk(Q))
+print(f"task dimension {task.dim}")
+for i, label in enumerate(task.labels):
+    print(f"  {label:24s}{T[0, i]:9.3f}{T[1, i]:9.3f}")
+'''),
+    md('''
+## Hard versus soft constraints
+
+A *hard* term is a pass/fail constraint: a posture is `feasible` only where every
+hard term is zero. The solver still minimises the weighted sum (so the hard term
+needs a weight large enough to matter), but the roadmap grower only accepts
+feasible postures as nodes, and the edge checker tests the hard terms along every
+edge. A *soft* term is only a penalty, traded against the others. (The catalogue
+above is infeasible even at home: its own `above_table` term wants the right
+palm 10 cm above the table.)
+
+The collision term is hard and discrete (a count). Its `depth_weight` adds a soft,
+graded part (the summed penetration depth) that gives the optimizer a slope
+inside a collision. Weights and parameters are data, so these three solves share
+one compiled solver (and the compile of `00_quickstart`, from the disk cache).
+The target is 3 cm *inside* the table top, so reaching it means touching the table.
+'''),
+'''__QUICK_COST__''',
+    code('''
+inside = dict(cost.params["reach"], target=np.array([0.25, 0.15, -0.03]))
+depth = dict(cost.params["collision"], depth_weight=np.float32(100.0))
+runs = {
+    "collision off (weight 0)": dict(weights={"collision": 0.0}),
+    "hard count, weight 10": dict(),   # the cost as composed
+    "hard count + soft depth": dict(params={"collision": depth}),
+}
+results = {}
+for label, extra in runs.items():
+    params = {"reach": inside, **extra.get("params", {})}
+    r = solver.solve(robot.home, seed=0, params=params, weights=extra.get("weights"))
+    results[label] = r
+    raw = solver.evaluate(r.q[None]).raw          # unweighted values at the result (default problem)
+    print(f"{label:26s} feasible {bool(r.feasible)!s:5s} penetrating pairs {int(raw['collision'][0]):2d}  "
+          f"palm {1e3 * np.sqrt(float(r.terms['reach']) / 1e4):5.1f} mm from the target")
+'''),
+    code(f'''
+from roadmap import render
+
+png = OUT / "hard_soft.png"
+render.render_postures(robot, np.stack([r.q for r in results.values()]), png, world=world,
+                       labels=[k.split(",")[0] for k in results], targets=[inside["target"]],
+                       size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
+display(Image(filename=str(png)))
+'''),
+]
+N01 = [c if c != "__QUICK_COST__" else code(QUICK_COST) for c in N01]
+
+# --------------------------------------------------------------------------- 02
+N02 = [
+    md('''
+# 02 Optimizers: a small Table III
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+
+The paper's Table III compares NGIK (xNES) with sampling importance resampling
+(SIR, SIRD), Metropolis-Hastings and the Nelder-Mead simplex on two hard iCub
+postures. This notebook runs a small version on posture 1 (left hand under the
+table, right hand above it), adds CMA-ES (pycma) as the peer, and plots the
+convergence. `benchmarks/table3.py` is the full-size script; the README has its
+results.
+
+All optimizers share one ask/tell interface of pure functions
+(`nj.optimizers`), and `Solver.solve_batch` runs several runs of one optimizer
+as one device batch.
+'''),
+    code('''
+robot, cost = nj.collection.TABLE3["posture1"]()
+print(cost)
+SIZES = {
+    "tiny": dict(runs=2, popsize=16, budget=480, algorithms=["xnes", "xnes_fast", "sir", "cmaes"]),
+    "cpu": dict(runs=4, popsize=300, budget=30_000,
+                algorithms=["xnes", "xnes_fast", "sir", "sird", "mh", "nelder_mead", "cmaes"]),
+    "gpu": dict(runs=30, popsize=300, budget=100_000,
+                algorithms=["xnes", "xnes_fast", "sir", "sird", "mh", "nelder_mead", "cmaes"]),
+}
+S = SIZES[SIZE]
+S
+'''),
+    md('''
+The settings follow the paper: population 300 (smaller at the tiny size), xNES
+initial sigma 0.4 rad, proposal sigma 0.005 rad for SIR, SIRD and MH. xNES runs
+twice: with its published learning rates (designed for its default population of
+15) and with 0.15, a rate that suits a large population (not the paper's). Both
+are the same compiled program: optimizer hyperparameters are data.
+'''),
+    code('''
+from ngik_jax.optimizers.xnes import default_learning_rate
+
+f32 = np.float32
+eta = default_learning_rate(robot.n_motors)
+ALGORITHMS = {   # name: (optimizer, static settings, hyperparameters)
+    "xnes": ("xnes", {"popsize": S["popsize"]}, lambda p: p._replace(sigma0=f32(0.4))),
+    "xnes_fast": ("xnes", {"popsize": S["popsize"]},
+                  lambda p: p._replace(sigma0=f32(0.4), eta_sigma=f32(0.15), eta_B=f32(0.15))),
+    "sir": ("sir", {"popsize": S["popsize"]}, lambda p: p._replace(sigma=f32(0.005))),
+    "sird": ("sird", {"popsize": S["popsize"]}, lambda p: p._replace(sigma=f32(0.005))),
+    "mh": ("mh", {}, lambda p: p._replace(sigma=f32(0.005))),
+    "nelder_mead": ("nelder_mead", {}, lambda p: p._replace(initial_step=f32(0.4))),
+}
+print(f"published xNES learning rate at d = {robot.n_motors}: {eta:.4f}")
+
+def run_library(name):
+    kind, static, hyper = ALGORITHMS[name]
+    opt = nj.make_optimizer(kind, robot.n_motors, **static)
+    solver = nj.Solver(robot, cost, opt, optimizer_params=hyper(opt.default_params()),
+                       max_evals=S["budget"], patience_evals=None)
+    Q0 = np.tile(robot.home, (S["runs"], 1))
+    res = solver.solve_batch(Q0, seed=1)            # every run in one device batch
+    return dict(cost=res.cost, evals=res.history_evals, curve=res.history_cost, q=res.q)
+'''),
+    md('''
+CMA-ES comes from pycma; the library only evaluates its populations
+(`Solver.evaluate`: one compiled batch call for all runs' populations), with
+the same joint-limit handling (clip and a squared-excursion penalty).
+'''),
+    code('''
+def run_cmaes():
+    import cma
+
+    pop = S["popsize"]
+    evaluator = nj.Solver(robot, cost, "xnes", popsize=pop)        # used for .evaluate only
+    lo, hi = robot.lower, robot.upper
+    es = [cma.CMAEvolutionStrategy(robot.home, 0.4, {"popsize": pop, "seed": s + 1, "verbose": -9})
+          for s in range(S["runs"])]
+    best, best_q = np.full(S["runs"], np.inf), np.tile(robot.home, (S["runs"], 1))
+    evals, curve = [], []
+    for gen in range(S["budget"] // pop):
+        X = np.stack([np.asarray(e.ask()) for e in es])             # (runs, pop, 41)
+        Xc = np.clip(X, lo, hi)
+        f = evaluator.evaluate(Xc.reshape(-1, robot.n_motors)).total.reshape(X.shape[:2])
+        f = f + 1e3 * np.sum((X - Xc) ** 2, axis=-1)
+        for e, x, fx in zip(es, X, f):
+            e.tell(list(x), fx.tolist())
+        i = f.argmin(axis=1)
+        better = f[np.arange(len(f)), i] < best
+        best_q[better] = Xc[better, i[better]]
+        best = np.minimum(best, f.min(axis=1))
+        evals.append((gen + 1) * pop)
+        curve.append(best.copy())
+    return dict(cost=best, evals=np.tile(evals, (S["runs"], 1)), curve=np.array(curve).T, q=best_q)
+'''),
+    code('''
+results = {}
+for name in S["algorithms"]:
+    t0 = time.perf_counter()
+    results[name] = run_cmaes() if name == "cmaes" else run_library(name)
+    c = np.asarray(results[name]["cost"], float)
+    se = c.std(ddof=1) / np.sqrt(len(c)) if len(c) > 1 else float("nan")
+    print(f"{name:12s} final cost {c.mean():9.3f} +/- {se:7.3f}   ({time.perf_counter() - t0:5.1f} s with compile)")
+'''),
+    md('''
+## Convergence
+
+Best cost against evaluations, median over the runs. As in the paper, the
+natural-gradient strategy (and CMA-ES) pull far ahead of the particle filters and
+the random walk; with the published learning rates and a population of 300,
+xNES adapts its step size slowly for a short budget.
+'''),
+    code('''
+fig, ax = plt.subplots(figsize=(6, 4))
+for name, r in results.items():
+    ax.semilogy(np.median(r["evals"], axis=0), np.median(r["curve"], axis=0), label=name)
+ax.set(xlabel="evaluations", ylabel="best cost (median over runs)", title="Table III, posture 1")
+ax.legend()
+plt.show()
+'''),
+    code('''
+from roadmap import render
+
+best = min(results, key=lambda n: np.min(results[n]["cost"]))
+q = results[best]["q"][np.argmin(results[best]["cost"])]
+print(f"best here: {best}, cost {np.min(results[best]['cost']):.3f}")
+png = OUT / "table3_best.png"
+render.render_postures(robot, q[None], png, labels=[best], camera=["front", "side"],
+                       size=__SIZE__)
+display(Image(filename=str(png)))
+'''.replace("__SIZE__", f"{RENDER['tiny']} if SIZE == 'tiny' else {RENDER['cpu']}")),
+]
+
+# --------------------------------------------------------------------------- 03
+GROW_SIZES = '''\
+SIZES = {   # the grower's settings: solves a round (one device batch), population, budget per solve
+    "tiny": dict(spacing=0.08, grow=dict(problems_per_round=4, popsize=16, max_evals=320, patience_evals=160,
+                                         max_rounds=2, max_nodes=8, connect_k=4)),
+    "cpu": dict(spacing=0.04, grow=dict(problems_per_round=8, popsize=48, max_evals=1200, patience_evals=600,
+                                        max_nodes=80, patience_rounds=5, time_budget_s=240, connect_k=8)),
+    "gpu": dict(spacing=0.03, grow=dict(problems_per_round=64, popsize=300, max_evals=3000, max_nodes=400,
+                                        connect_k=10)),
+}
+S = SIZES[SIZE]
+settings = roadmap.GrowSettings(**S["grow"])
+settings'''
+
+N03 = [
+    md('''
+# 03 Roadmaps: grow a reach map, plan, move an obstacle, re-plan
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+
+A *task-relevant roadmap* covers a task space you choose (here: the left palm's
+(x, y) over the table, at a fixed height, hand upright, eyes on the hand) with
+postures that each minimise the map's cost, about `d` apart in task space, joined
+into a graph. A plan is an A* search on that graph, with edges checked *online*
+against the current world (obstacles move, the map does not).
+'''),
+    code('''
+import roadmap
+
+spec = roadmap.MAPS["reach"]     # (a) of the paper's figure 6
+print(spec.__doc__.splitlines()[0])
+''' + "\n" + GROW_SIZES),
+    md('''
+## Grow
+
+Every round picks start nodes, and for each one NGIK minimises the map's cost
+plus a map-building term whose minimum lies `d` from the start node's neighbours.
+All solves of a round run as one device batch, so nothing recompiles after the
+first round. Keep the `Grower`: it holds the compiled solver and edge checker.
+'''),
+    code('''
+spec = roadmap.MAPS["reach"](spacing=S["spacing"])
+grower = roadmap.Grower(spec, settings)
+t0 = time.perf_counter()
+rm, stats = grower.grow(seed=0, progress=SIZE != "tiny")
+print(f"{stats.nodes} nodes, {rm.num_edges} edges, coverage {stats.coverage:.0%}, stop: {stats.stop_reason}, "
+      f"{time.perf_counter() - t0:.0f} s (includes the compile)")
+rm
+'''),
+    md('''
+## The map in task space
+
+Nodes are the palm positions of the map's postures, coloured by their cost;
+edges are grey; the dashed box is the region the map was asked to cover.
+'''),
+    code('''
+display(Image(filename=str(roadmap.plot_map(rm, OUT / "reach_map.png"))))
+'''),
+    md('''
+## Plan
+
+The goal is a point of the map's task space (the node nearest to it is the
+goal). The grower's edge checker is the planner's: it checks straight motor-space
+segments for collisions in one batched device call per search.
+'''),
+    code('''
+robot, world = spec.robot, grower.world
+checker = grower.checker
+planner = roadmap.Planner(rm, checker, velocity_limits=robot.velocity_limits)
+T = rm.tasks("reach")
+goal = T[np.argmax(np.linalg.norm(T - T[0], axis=1))]      # the far side of the map
+key = checker.register(world)
+plan = planner.plan(robot.home, goal, map="reach", world_key=key)
+print(f"path through nodes {plan.nodes}: {plan.length:.2f} rad, {plan.duration:.1f} s; "
+      f"{plan.stats.edges_checked} edges checked")
+display(Image(filename=str(roadmap.plot_map(rm, OUT / "plan.png", path_nodes=plan.nodes, goal=goal))))
+'''),
+    md('''
+## Move an obstacle and re-plan
+
+Raising the table 3 cm changes only data (the table is a mocap body). The planner
+checks the new path's edges in the new world, drops the blocked ones for that
+world and searches again; edge validity is cached per world.
+'''),
+    code('''
+from ngik_jax.errors import PlanningError
+
+raised = nj.move(robot, world, "table", pos=np.asarray(world.mocap_pos[robot.mocap("table")]) + [0, 0, 0.03])
+key2 = checker.register(raised)
+try:
+    plan2 = planner.plan(robot.home, goal, map="reach", world_key=key2)
+    print(f"re-planned through {plan2.nodes}: {plan2.stats.edges_blocked} blocked edges found, "
+          f"{plan2.stats.replans} re-plans")
+except PlanningError as exc:   # a small map may have no way around
+    plan2 = None
+    print("no path in the new world:", exc)
+'''),
+    md('''
+## Animate the motion
+
+`plan.path` is the densified joint-space path and `plan.times` its time stamps
+under the joint velocity limits; `roadmap.animate` writes a GIF that plays in
+real time.
+'''),
+    code(f'''
+gif = roadmap.animate(robot, plan.path, OUT / "plan.gif", times=plan.times, world=world,
+                      targets=[[goal[0], goal[1], 0.08]],
+                      size={RENDER["tiny"]} if SIZE == "tiny" else (320, 240), max_frames=4 if SIZE == "tiny" else 60)
+display(Image(filename=str(gif)))
+'''),
+    md('''
+Save the map (`roadmap.save(rm, "reach.trm")`: atomic, checksummed, carrying the
+model hash) and plan on it later, or from the shell: `trm plan reach.trm --goal 0.3,0.2`.
+'''),
+    code('''
+path = OUT / "reach.trm"
+roadmap.save(rm, path)
+again = roadmap.load(path, model_hash=robot.model_hash, motor_names=robot.motor_names)
+print(path, len(again), "nodes,", again.num_edges, "edges")
+'''),
+]
+
+# --------------------------------------------------------------------------- 04
+N04 = [
+    md('''
+# 04 Bimanual maps, unscrewing, and planning across maps
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+
+Two more of the paper's figure-6 maps, on the same iCub in the table scene:
+**bimanual** (c), both palms facing each other 20 cm apart with their midpoint
+as the 3-D task, and **unscrew** (j), a thumb-index pinch held at a point while
+one finger motor turns (a 1-D task). Maps of the same robot live in one
+`Roadmap`; `connect_maps` adds edges between near postures of different maps, and
+a plan can then pass from one map to the other.
+'''),
+    code('''
+import roadmap
+from ngik_jax.errors import PlanningError
+
+SIZES = {
+    "tiny": dict(grow=dict(problems_per_round=4, popsize=16, max_evals=320, patience_evals=160,
+                           max_rounds=2, max_nodes=6, connect_k=3)),
+    "cpu": dict(grow=dict(problems_per_round=8, popsize=48, max_evals=1500, patience_evals=700,
+                          max_nodes=40, patience_rounds=4, time_budget_s=200, connect_k=6)),
+    "gpu": dict(grow=dict(problems_per_round=64, popsize=300, max_evals=3000, max_nodes=300, connect_k=10)),
+}
+S = SIZES[SIZE]
+settings = roadmap.GrowSettings(**S["grow"])
+specs = {"bimanual": roadmap.MAPS["bimanual"](spacing=0.06 if SIZE == "tiny" else 0.03),
+         "unscrew": roadmap.MAPS["unscrew"]()}
+for name, sp in specs.items():
+    print(f"{name}: task {sp.task.labels}, box {sp.lower} .. {sp.upper}, spacing {sp.spacing}")
+    print("   cost", sp.cost)
+'''),
+    md('''
+## Grow both maps into one roadmap
+
+The second `grow` adds its map to the roadmap the first one returned.
+'''),
+    code('''
+rm, growers = None, {}
+for name, sp in specs.items():
+    growers[name] = roadmap.Grower(sp, settings)
+    t0 = time.perf_counter()
+    rm, stats = growers[name].grow(seed=0, roadmap=rm, progress=SIZE != "tiny")
+    print(f"{name}: {stats.nodes} nodes, coverage {stats.coverage:.0%} ({time.perf_counter() - t0:.0f} s)")
+print(rm)
+'''),
+    code('''
+for name in specs:
+    display(Image(filename=str(roadmap.plot_map(rm, OUT / f"{name}_map.png", map=name))))
+'''),
+    md('''
+## Connect the maps
+
+Cross-map edges are checked like any other: the straight segment between two
+postures must be collision-free. `EdgeChecker(robot)` checks every declared
+contact pair.
+'''),
+    code('''
+robot = specs["bimanual"].robot
+checker = roadmap.EdgeChecker(robot)
+edge_ok, key = checker.for_world(nj.default_world(robot))
+added = rm.connect_maps(3 if SIZE == "tiny" else 5, edge_ok)
+print(f"{added} cross-map edges; {rm.num_edges} edges in all")
+'''),
+    md('''
+## Plan across them
+
+From the bimanual posture nearest to home to the unscrewing node at the largest
+finger angle: the plan leaves one map through a cross edge.
+'''),
+    code('''
+bi, un = rm.nodes_in_map("bimanual"), rm.nodes_in_map("unscrew")
+start = rm.postures()[bi[np.argmin(np.linalg.norm(rm.postures()[bi] - robot.home, axis=1))]]
+goal = int(un[np.argmax(rm.tasks("unscrew")[:, 0])])
+planner = roadmap.Planner(rm, checker, velocity_limits=robot.velocity_limits)
+try:
+    plan = planner.plan(start, goal, world_key=key)
+    maps_on_path = [rm.graph.nodes[n]["map"] for n in plan.nodes]
+    print(f"{len(plan.nodes)} nodes, maps along the path: {maps_on_path}, {plan.duration:.1f} s")
+except PlanningError as exc:   # tiny maps may not connect
+    plan = None
+    print("no plan:", exc)
+'''),
+    code(f'''
+if plan is not None:
+    png = OUT / "across.png"
+    roadmap.render_postures(robot, plan.waypoints[:: max(1, len(plan.waypoints) // 4)], png,
+                            size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
+    display(Image(filename=str(png)))
+'''),
+    md('''
+The other maps of figure 6 (`hand_rotation`, the held-box maps `box_vertical`,
+`box_head`, `box_horizontal`, `push_forward`, `push_sideways`, `reach_obstacle`)
+are in `roadmap.MAPS`; each returns a `MapSpec`, and your own map is a `MapSpec`
+of your cost, task function and task-space box (see `05_your_robot`).
+'''),
+]
+
+# --------------------------------------------------------------------------- 05
+N05 = [
+    md('''
+# 05 Your robot: a model no one here wrote
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+
+Any MJCF (or URDF) model works. Here: the planar manipulator that ships with
+DeepMind's `dm_control` suite (`pip install dm-control`), a 4-joint arm with a
+two-finger gripper, a ball and a peg. We pick the motors (the arm and the
+fingers; the objects' own joints stay put), define a task, solve a posture and
+grow a small map of the gripper's reach.
+'''),
+    code('''
+import importlib.util, subprocess, sys
+if not importlib.util.find_spec("dm_control"):
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "dm-control"], check=True)
+
+import mujoco
+import dm_control
+
+xml = Path(dm_control.__file__).parent / "suite" / "manipulator.xml"
+model = mujoco.MjModel.from_xml_path(str(xml))
+print([model.joint(j).name for j in range(model.njnt)])
+'''),
+    md('''
+## Load it, choosing the motors
+
+By default `nj.load_robot` makes every hinge and slide joint a motor, which here
+would include the ball's and the peg's joints. A *coupling* `qpos = A q + b`
+chooses the motors (it is also how the iCub's tendon-coupled fingers are
+modelled); with a coupling the limits are given explicitly.
+'''),
+    code('''
+motors = ["arm_root", "arm_shoulder", "arm_elbow", "arm_wrist", "finger", "fingertip", "thumb", "thumbtip"]
+ids = [model.joint(n).id for n in motors]
+A = np.zeros((model.nq, len(motors)))
+A[[model.jnt_qposadr[j] for j in ids], np.arange(len(motors))] = 1.0
+b = model.qpos0.copy()
+b[[model.jnt_qposadr[j] for j in ids]] = 0.0
+lower = np.where(model.jnt_limited[ids], model.jnt_range[ids, 0], -np.pi)
+upper = np.where(model.jnt_limited[ids], model.jnt_range[ids, 1], np.pi)
+
+arm = nj.load_robot(model, coupling=(motors, A, b), lower=lower, upper=upper, name="dm_control manipulator")
+print(arm.name, arm.n_motors, "motors,", arm.npair, "contact pairs,", arm.contacts, "contacts,",
+      arm.kinematics, "kinematics")
+'''),
+    md('''
+## A task: the grasp site to a point, gripper pointing down, no collisions
+
+The arm moves in the x-z plane (its joints turn about y).
+'''),
+    code('''
+world = nj.default_world(arm)
+target = np.array([0.25, 0.0, 0.35])
+cost = nj.compose(
+    home=nj.costs.home_posture(arm),
+    collision=nj.costs.collision(arm, weight=10.0),
+    reach=nj.costs.position(arm, "grasp", target, weight=1e3),
+    down=nj.costs.orientation(arm, "grasp", axis=(0, 0, 1), target=(0, 0, -1)),
+)
+SOLVE = {"tiny": dict(popsize=16, max_evals=480), "cpu": dict(popsize=64, max_evals=6000),
+         "gpu": dict(popsize=300, max_evals=30_000)}[SIZE]
+solver = nj.Solver(arm, cost, "xnes", **SOLVE)
+res = solver.solve(seed=0)
+print(f"cost {float(res.cost):.4f}, feasible {bool(res.feasible)}, terms",
+      {k: round(float(v), 4) for k, v in res.terms.items()})
+'''),
+    code(f'''
+from roadmap import render
+
+png = OUT / "manipulator.png"
+render.render_postures(arm, np.stack([arm.home, res.q]), png, camera="fixed", labels=["home", "solved"],
+                       targets=[target], size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
+display(Image(filename=str(png)))
+'''),
+    md('''
+## A small map of the gripper's reach
+
+A `MapSpec` is the robot, the cost every node minimises, the task function whose
+values the map covers and the task-space box. Here: the grasp site's (x, z),
+gripper down, collision-free.
+'''),
+    code('''
+import roadmap
+
+map_cost = nj.compose(home=cost.terms["home"], collision=cost.terms["collision"], down=cost.terms["down"])
+spec = roadmap.MapSpec("grasp_xz", arm, map_cost, nj.tasks.position(arm, "grasp", mask=(1, 0, 1)),
+                       lower=(-0.35, 0.15), upper=(0.35, 0.55),
+                       spacing={"tiny": 0.15, "cpu": 0.06, "gpu": 0.04}[SIZE])
+grow = {"tiny": dict(problems_per_round=4, popsize=16, max_evals=320, max_rounds=2, connect_k=3),
+        "cpu": dict(problems_per_round=8, popsize=32, max_evals=1000, max_nodes=60, patience_rounds=4, connect_k=6),
+        "gpu": dict(problems_per_round=64, popsize=100, max_evals=2000, max_nodes=300, connect_k=8)}[SIZE]
+rm, stats = roadmap.grow(spec, roadmap.GrowSettings(**grow), seed=0)
+print(f"{stats.nodes} nodes, {rm.num_edges} edges, coverage {stats.coverage:.0%}")
+display(Image(filename=str(roadmap.plot_map(rm, OUT / "grasp_map.png"))))
+'''),
+    md('''
+From here everything of `03_roadmaps` applies: `roadmap.EdgeChecker(arm)` and
+`roadmap.Planner` plan on this map, `roadmap.save` writes it. A URDF loads the
+same way (`nj.load_robot("robot.urdf")`, through MuJoCo's compiler); models with
+free or ball joints, or non-primitive collision geoms, use MJX's own kinematics
+and collision functions (`kinematics="mjx"`, `contacts="mjx"`: slower to compile).
+'''),
+]
+
+# --------------------------------------------------------------------------- 06
+N06 = [
+    md('''
+# 06 Scaling: throughput against batch size, and running on a GPU
+
+[![Open In Colab](https://colab.research.google.com/assets/colab-badge.svg)](https://colab.research.google.com/)
+
+Everything in `ngik-jax` is batched: a population of postures, many problems at
+once. This notebook measures how many iCub postures a second the full cost
+(kinematics, 193 contact distances, five terms) evaluates on the runtime at hand,
+against the batch size. On a CPU the rate saturates at a few thousand postures; a
+GPU keeps scaling to hundreds of thousands (the README has H100 figures,
+`benchmarks/throughput.py` is the full benchmark).
+'''),
+    code('''
+robot = nj.robots.icub("table")
+world = nj.default_world(robot)
+''' + QUICK_COST),
+    code('''
+BATCHES = {"tiny": [1, 64], "cpu": [1, 100, 1_000, 10_000], "gpu": [1, 1_000, 10_000, 100_000, 300_000]}[SIZE]
+rng = np.random.default_rng(0)
+problem = solver.problem()
+rates = []
+for n in BATCHES:
+    Q = robot.random_postures(rng, n)
+    t0 = time.perf_counter()
+    solver.evaluate(Q, problem)                                   # compiles for this batch shape
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        solver.evaluate(Q, problem)
+        times.append(time.perf_counter() - t0)
+    rates.append(n / np.median(times))
+    print(f"batch {n:8d}: {rates[-1]:10.3g} postures/s   (first call {compile_s:.1f} s)")
+'''),
+    code('''
+fig, ax = plt.subplots(figsize=(5, 3.5))
+ax.loglog(BATCHES, rates, "o-")
+ax.set(xlabel="batch size", ylabel="postures / s", title=f"full cost on {jax.devices()[0].device_kind}")
+plt.show()
+'''),
+    md('''
+## Many problems at once
+
+A population of 300 is too small to fill a GPU: throughput comes from solving
+many problems at once. `Solver.solve_batch` runs independent problems (each with
+its own start, key, world and targets) as one device batch.
+'''),
+    code('''
+P = {"tiny": 2, "cpu": 4, "gpu": 256}[SIZE]
+targets = np.column_stack([rng.uniform(0.2, 0.35, P), rng.uniform(0.05, 0.25, P), np.full(P, 0.12)])
+problems = solver.stack([solver.problem(params={"reach": dict(cost.params["reach"], target=t)}) for t in targets])
+t0 = time.perf_counter()
+batch = solver.solve_batch(np.tile(robot.home, (P, 1)), seed=0, problems=problems)
+print(f"{P} problems in {time.perf_counter() - t0:.1f} s (with the compile); costs {np.round(batch.cost, 3)}")
+'''),
+    md('''
+## Running on a GPU
+
+* **Colab**: *Runtime > Change runtime type > GPU*, then run the first cell
+  again and install JAX's CUDA build: `pip install -U "jax[cuda12]"` (or
+  `jax[cuda13]` to match the driver). `jax.devices()` should then list a
+  `CudaDevice`, and this notebook picks the `gpu` sizes by itself.
+* **Your machine**: `pip install -U "jax[cuda12]"` in the environment where
+  `ngik-jax` is installed. Nothing in the library changes: the same code runs on
+  whatever device JAX picks first (`JAX_PLATFORMS=cpu` forces the CPU).
+* The compile cache (`~/.cache/ngik_jax/jax`, or `NGIK_JAX_CACHE_DIR`) keeps
+  compiled programs per device kind, so a second run on the same GPU skips the
+  compile.
+* Throughput grows with batch size until the device is full: keep batches large
+  (`GrowSettings(problems_per_round=64, ...)` for the grower, many problems in
+  `solve_batch`).
+'''),
+    code('''
+print("devices:", jax.devices())
+'''),
+]
+
+NOTEBOOKS = {
+    "00_quickstart": N00,
+    "01_costs_and_tasks": N01,
+    "02_optimizers": N02,
+    "03_roadmaps": N03,
+    "04_bimanual_and_beyond": N04,
+    "05_your_robot": N05,
+    "06_scaling": N06,
+}
+
+
+def main() -> int:
+    for name, cells in NOTEBOOKS.items():
+        book = nb(name, cells)
+        nbformat.validate(book)
+        path = HERE / f"{name}.ipynb"
+        nbformat.write(book, str(path))
+        print("wrote", path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
