@@ -436,14 +436,14 @@ def run_cmaes():
     for gen in range(S["budget"] // pop):
         X = np.stack([np.asarray(e.ask()) for e in es])             # (runs, pop, 41)
         Xc = np.clip(X, lo, hi)
-        f = evaluator.evaluate(Xc.reshape(-1, robot.n_motors)).total.reshape(X.shape[:2])
-        f = f + 1e3 * np.sum((X - Xc) ** 2, axis=-1)
+        raw = evaluator.evaluate(Xc.reshape(-1, robot.n_motors)).total.reshape(X.shape[:2])
+        f = raw + 1e3 * np.sum((X - Xc) ** 2, axis=-1)              # what CMA-ES ranks
         for e, x, fx in zip(es, X, f):
             e.tell(list(x), fx.tolist())
-        i = f.argmin(axis=1)
-        better = f[np.arange(len(f)), i] < best
+        i = raw.argmin(axis=1)                                      # the best clipped posture, as the library reports
+        better = raw[np.arange(len(raw)), i] < best
         best_q[better] = Xc[better, i[better]]
-        best = np.minimum(best, f.min(axis=1))
+        best = np.minimum(best, raw.min(axis=1))
         evals.append((gen + 1) * pop)
         curve.append(best.copy())
     return dict(cost=best, evals=np.tile(evals, (S["runs"], 1)), curve=np.array(curve).T, q=best_q)
