@@ -683,7 +683,8 @@ finger angle: the plan leaves one map through a cross edge.
 bi, un = rm.nodes_in_map("bimanual"), rm.nodes_in_map("unscrew")
 start = rm.postures()[bi[np.argmin(np.linalg.norm(rm.postures()[bi] - robot.home, axis=1))]]
 goal = int(un[np.argmax(rm.tasks("unscrew")[:, 0])])
-planner = roadmap.Planner(rm, checker, velocity_limits=robot.velocity_limits)
+# k_connect=1: the start joins only its own node, so the plan has to use the roadmap's edges
+planner = roadmap.Planner(rm, checker, k_connect=1, velocity_limits=robot.velocity_limits)
 try:
     plan = planner.plan(start, goal, world_key=key)
     maps_on_path = [rm.graph.nodes[n]["map"] for n in plan.nodes]
