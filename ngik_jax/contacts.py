@@ -44,12 +44,11 @@ from __future__ import annotations
 import itertools
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["PairTable", "build_pair_table", "pair_distances"]
+__all__ = ["PairTable", "build_pair_table", "distances", "pair_distances"]
 
 _S, _C, _B, _P = (
     int(mujoco.mjtGeom.mjGEOM_SPHERE),
@@ -257,6 +256,65 @@ def _seg_box_sdf(p, dv, h):
     return jnp.where(d2 > 1e-20, _safe_sqrt(d2), jnp.minimum(gmin, 0.0))
 
 
+def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb: int = 0):
+    """Signed distances of the declared pairs, from geom poses in any layout.
+
+    The arithmetic of :func:`pair_distances`, written once for both layouts:
+    one posture (arrays (ngeom,)) or a batch laid out geom-first, batch-last
+    (arrays (ngeom, *batch), ``nb`` batch axes), as :mod:`ngik_jax.treefk`
+    produces under ``jax.vmap``.
+
+    Args:
+      table: from :func:`build_pair_table`.
+      pos: geom positions, 3 arrays (ngeom, *batch) (x, y, z; m).
+      zax: the geoms' z axes (third rotation columns), 3 arrays.
+      axes: ``axes(i, j)`` -> entry (i, j) of the geoms' rotations (called only
+        for boxes), an array (ngeom, *batch).
+      take: ``take(a, ids)`` -> ``a[ids]`` along the geom axis.
+      max_dist: distances are clipped above at this value (m).
+      nb: number of batch axes (last).
+
+    Returns:
+      (npair, *batch) signed distances (m), in declared order.
+    """
+    if not table.kinds:
+        return jnp.full((table.npair,) + pos[0].shape[1:], max_dist, pos[0].dtype)
+
+    def cst(c):  # a host constant (n,) shaped to broadcast against (n, *batch)
+        c = np.asarray(c)
+        return c.reshape(c.shape + (1,) * nb)
+
+    def segment(ids, half):  # start points and directions of the core segments
+        z = tuple(take(c, ids) * half for c in zax)
+        c = tuple(take(c, ids) for c in pos)
+        return tuple(c[i] - z[i] for i in range(3)), tuple(2.0 * z[i] for i in range(3))
+
+    parts = []
+    for kind, g in table.kinds.items():
+        pa, da = segment(g["ga"], cst(g["half_a"]))
+        rad_a = cst(g["rad_a"])
+        if kind == "seg_seg":
+            pb, db = segment(g["gb"], cst(g["half_b"]))
+            a, e = cst((2.0 * g["half_a"]) ** 2), cst((2.0 * g["half_b"]) ** 2)
+            d = _seg_seg(pa, da, a, pb, db, e) - (rad_a + cst(g["rad_b"]))
+        elif kind == "seg_box":
+            gb = g["gb"]
+            cb = tuple(take(c, gb) for c in pos)
+            box_axes = [[take(axes(j, i), gb) for j in range(3)] for i in range(3)]  # box_axes[i]: box axis i
+            r = _sub(pa, cb)
+            pl = tuple(_dot(box_axes[i], r) for i in range(3))
+            dl = tuple(_dot(box_axes[i], da) for i in range(3))
+            d = _seg_box_sdf(pl, dl, tuple(cst(g["box_b"][:, i]) for i in range(3))) - rad_a
+        else:  # seg_plane: the plane's normal is its local z axis
+            gb = g["gb"]
+            n = tuple(take(c, gb) for c in zax)
+            h0 = _dot(_sub(pa, tuple(take(c, gb) for c in pos)), n)
+            d = h0 + jnp.minimum(_dot(da, n), 0.0) - rad_a
+        parts.append(jnp.minimum(d, max_dist))
+    out = jnp.concatenate(parts) if len(parts) > 1 else parts[0]
+    return out if table.perm is None else out[table.perm]
+
+
 def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
     """Signed distances of the declared pairs for one posture.
 
@@ -270,8 +328,6 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
       (npair,) signed distances (m, negative: penetration), in declared order.
     """
     dtype = geom_pos.dtype
-    if not table.kinds:
-        return jnp.full((table.npair,), max_dist, dtype)
     # Under vmap, a gather with constant indices puts the batch axis last and
     # XLA then reads the gathered arrays transposed, which defeats
     # vectorization (seg_box ran 2.4x slower on the CPU). Indices that depend
@@ -280,7 +336,8 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
     # of its own so that XLA does not share (and materialize) one big index
     # array between them but fuses each index computation into its gather
     # (measured: 15 % faster on a 2-core CPU, 45 % on an H100, for the whole
-    # posture evaluation).
+    # posture evaluation). The tree kinematics path does not come here: it
+    # calls :func:`distances` batch-last (see ``ngik_jax.treefk``).
     flat = geom_pos.reshape(-1)
     counter = itertools.count()
 
@@ -290,32 +347,4 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
 
     pos = tuple(geom_pos[:, i] for i in range(3))
     zax = tuple(geom_rot[:, i, 2] for i in range(3))
-
-    def segment(ids, half):  # start points and directions of the core segments
-        z = tuple(take(c, ids) * half for c in zax)
-        c = tuple(take(c, ids) for c in pos)
-        return tuple(c[i] - z[i] for i in range(3)), tuple(2.0 * z[i] for i in range(3))
-
-    parts = []
-    for kind, g in table.kinds.items():
-        pa, da = segment(g["ga"], g["half_a"])
-        if kind == "seg_seg":
-            pb, db = segment(g["gb"], g["half_b"])
-            a, e = (2.0 * g["half_a"]) ** 2, (2.0 * g["half_b"]) ** 2
-            d = _seg_seg(pa, da, a, pb, db, e) - (g["rad_a"] + g["rad_b"])
-        elif kind == "seg_box":
-            gb = g["gb"]
-            cb = tuple(take(c, gb) for c in pos)
-            axes = [[take(geom_rot[:, j, i], gb) for j in range(3)] for i in range(3)]  # axes[i]: box axis i
-            r = _sub(pa, cb)
-            pl = tuple(_dot(axes[i], r) for i in range(3))
-            dl = tuple(_dot(axes[i], da) for i in range(3))
-            d = _seg_box_sdf(pl, dl, tuple(g["box_b"][:, i] for i in range(3))) - g["rad_a"]
-        else:  # seg_plane: the plane's normal is its local z axis
-            gb = g["gb"]
-            n = tuple(take(c, gb) for c in zax)
-            h0 = _dot(_sub(pa, tuple(take(c, gb) for c in pos)), n)
-            d = h0 + jnp.minimum(_dot(da, n), 0.0) - g["rad_a"]
-        parts.append(jnp.minimum(d, max_dist))
-    out = jnp.concatenate(parts) if len(parts) > 1 else parts[0]
-    return (out if table.perm is None else out[table.perm]).astype(dtype)
+    return distances(table, pos, zax, lambda i, j: geom_rot[:, i, j], take, max_dist).astype(dtype)

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ngik_jax import contacts as _contacts
 from ngik_jax import treefk
 from ngik_jax.contacts import build_pair_table, pair_distances
 from ngik_jax.world import World, default_world
@@ -74,7 +75,7 @@ def _state(robot) -> dict:
             mx = robot.mjx_model if need_mjx else None
             d0 = mjx.make_data(mx) if need_mjx else None
         cached = dict(
-            tree=treefk.build(robot.mj_model) if use_tree else None,
+            tree=treefk.build(robot.mj_model, robot.coupling.A, robot.coupling.b) if use_tree else None,
             mx=mx,
             d0=d0,
             A=np.asarray(robot.coupling.A, np.float32),
@@ -126,9 +127,25 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
     q = jnp.asarray(q, jnp.float32)
     qpos = st["A"] @ q + st["b"]
     d = None
+    npair = robot.npair
+    want = contacts and npair > 0
+    dist = None
     if st["tree"] is not None:
-        xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = treefk.kinematics(
-            st["tree"], qpos, jnp.asarray(world.mocap_pos, jnp.float32), jnp.asarray(world.mocap_quat, jnp.float32))
+        tree = st["tree"]
+        extra = None
+        if want and st["table"] is not None and pair_distances is _contacts.pair_distances:
+            table = st["table"]
+
+            def extra(gpos, grot, take, nb):  # contacts in the tree pass's own (batch-last) layout
+                return _contacts.distances(table, gpos, [grot[i][2] for i in range(3)],
+                                           lambda i, j: grot[i][j], take, nb=nb)
+        outs = treefk.kinematics(
+            tree, q if getattr(tree, "reads", "qpos") == "motors" else qpos,
+            jnp.asarray(world.mocap_pos, jnp.float32), jnp.asarray(world.mocap_quat, jnp.float32),
+            *(() if extra is None else (extra,)))
+        xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = outs[:6]
+        if extra is not None:
+            dist = outs[6]
     else:
         from mujoco import mjx
 
@@ -138,8 +155,9 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
         d = mjx.kinematics(st["mx"], d)
         xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = (
             d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.geom_xpos, d.geom_xmat)
-    npair = robot.npair
-    if contacts and npair:
+    if dist is not None:
+        pass
+    elif want:
         if st["table"] is not None:
             dist = pair_distances(st["table"], geom_pos, geom_mat)
         else:

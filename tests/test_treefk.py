@@ -1,0 +1,132 @@
+"""The level-parallel tree kinematics (ngik_jax.treefk): its batched layout,
+its gradient and the corner cases of its reduced tree, against C MuJoCo."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco_oracle import check_against_mujoco
+
+import ngik_jax as nj
+from ngik_jax import kinematics, treefk
+
+# Bodies with several joints (hinge + slide + hinge), joints off the body
+# origin, a fixed body between jointed ones, a mocap body with a child body,
+# sites and geoms on fixed bodies, and contacts between all of them.
+CORNERS_XML = """
+<mujoco model="corners">
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="fixed0" pos="0.1 0 0.3" quat="0.9 0.1 0.3 0.2">
+      <geom name="g0" type="sphere" size="0.03" contype="0" conaffinity="0"/>
+      <body name="multi" pos="0 0.1 0.1" euler="0.3 -0.2 0.5">
+        <joint name="h1" type="hinge" axis="0.3 0.4 0.87" pos="0.02 0 0.01" range="-2 2"/>
+        <joint name="s1" type="slide" axis="1 0 0" range="-0.1 0.2"/>
+        <joint name="h2" type="hinge" axis="0 1 0" pos="0 0.03 0" range="-2 2"/>
+        <geom name="g1" type="capsule" fromto="0 0 0 0.2 0 0" size="0.02" contype="0" conaffinity="0"/>
+        <body name="fixed1" pos="0.2 0 0" euler="0 0.4 0">
+          <site name="s_fixed1" pos="0.01 0.02 0.03" euler="0.1 0.2 0.3"/>
+          <body name="last" pos="0.05 0 0">
+            <joint name="h3" type="hinge" axis="0 0 1" range="-2 2"/>
+            <geom name="g2" type="capsule" fromto="0 0 0 0 0.2 0" size="0.015" contype="0" conaffinity="0"/>
+            <site name="tip" pos="0 0.2 0"/>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body name="box" mocap="true" pos="0.3 0.1 0.2" quat="0.96 0 0 0.28">
+      <geom name="gbox" type="box" size="0.1 0.1 0.02" contype="0" conaffinity="0"/>
+      <body name="on_box" pos="0 0 0.1" euler="0.2 0 0">
+        <geom name="gon" type="sphere" size="0.04" pos="0.02 0 0" contype="0" conaffinity="0"/>
+      </body>
+    </body>
+  </worldbody>
+  <contact>
+    <pair geom1="g2" geom2="gbox"/>
+    <pair geom1="g1" geom2="gbox"/>
+    <pair geom1="g2" geom2="gon"/>
+    <pair geom1="g2" geom2="g0"/>
+  </contact>
+</mujoco>
+"""
+
+
+def test_reduced_tree_structure():
+    robot = nj.load_robot(CORNERS_XML)
+    assert robot.kinematics == "tree"
+    tree = treefk.build(robot.mj_model, robot.coupling.A, robot.coupling.b)
+    # 4 joint nodes (h1, s1, h2 on one body, then h3), 1 mocap node, the world
+    assert tree.n_nodes == 6 and tree.reads == "motors"
+    assert [lv["n_joint"] for lv in tree.levels] == [1, 1, 1, 1]
+    assert tree.levels[0]["n_mocap"] == 1
+
+
+def test_corner_cases_against_c_mujoco(rng):
+    """Batched (vmap, batch-last rule) poses and distances match C MuJoCo."""
+    robot = nj.load_robot(CORNERS_XML)
+    world = nj.move(robot, nj.default_world(robot), "box", pos=(0.25, 0.05, 0.25))
+    check_against_mujoco(robot, nj.make_forward(robot), robot.random_postures(rng, 24), world)
+
+
+def test_unbatched_equals_batched(rng):
+    """One posture (the plain path) gives the same poses as the vmapped rule."""
+    robot = nj.load_robot(CORNERS_XML)
+    world = nj.default_world(robot)
+    Q = jnp.asarray(robot.random_postures(rng, 5), jnp.float32)
+    batched = nj.make_forward(robot)(Q, world)
+    one = jax.jit(lambda q: nj.forward(robot, q, world))
+    for i in range(len(Q)):
+        single = one(Q[i])
+        for a, b in zip(single, batched):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b[i]), atol=1e-6)
+
+
+def test_nested_vmap_with_batched_worlds(rng):
+    """vmap over problems (each its own world) of vmap over postures, as solve_batch does."""
+    robot = nj.load_robot(CORNERS_XML)
+    worlds = [nj.move(robot, nj.default_world(robot), "box", pos=(0.2 + 0.05 * i, 0.1, 0.2)) for i in range(3)]
+    W = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *worlds)
+    Q = jnp.asarray(robot.random_postures(rng, 12).reshape(3, 4, -1), jnp.float32)
+    inner = lambda Qp, w: jax.vmap(lambda q: nj.forward(robot, q, w))(Qp)
+    P = jax.jit(jax.vmap(inner))(Q, W)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    for i in range(3):
+        for j in range(4):
+            d.qpos[:] = robot.qpos(np.asarray(Q[i, j], np.float64))
+            d.mocap_pos[:] = np.asarray(worlds[i].mocap_pos)
+            d.mocap_quat[:] = np.asarray(worlds[i].mocap_quat)
+            mujoco.mj_kinematics(m, d)
+            np.testing.assert_allclose(P.geom_pos[i, j], d.geom_xpos, atol=2e-5)
+            np.testing.assert_allclose(P.frame_pos[i, j, m.nsite:], d.xpos, atol=2e-5)
+            ref = [mujoco.mj_geomDistance(m, d, a, b, 1.0, None) for a, b in zip(robot.pairs.geom1, robot.pairs.geom2)]
+            np.testing.assert_allclose(P.contact_dist[i, j], np.minimum(ref, 1.0), atol=1e-4)
+
+
+def test_gradient_matches_finite_differences(rng):
+    """The tree pass is differentiable (its JVP runs the unbatched arithmetic)."""
+    robot = nj.load_robot(CORNERS_XML)
+    world = nj.default_world(robot)
+    tip = robot.frame("tip")
+    f = lambda q: nj.forward(robot, q, world, contacts=False).frame_pos[tip]
+    q = jnp.asarray(robot.random_postures(rng, 1)[0] * 0.5, jnp.float32)
+    J = np.asarray(jax.jacfwd(f)(q))
+    Jr = np.asarray(jax.jacrev(f)(q))
+    eps = 1e-3
+    fd = np.stack([(np.asarray(f(q.at[k].add(eps))) - np.asarray(f(q.at[k].add(-eps)))) / (2 * eps)
+                   for k in range(len(q))], -1)
+    np.testing.assert_allclose(J, fd, atol=2e-3)
+    np.testing.assert_allclose(Jr, J, atol=1e-5)
+    # batched gradient (vmap of grad) too
+    Jb = jax.vmap(jax.jacfwd(f))(jnp.stack([q, q]))
+    np.testing.assert_allclose(np.asarray(Jb[1]), J, atol=1e-5)
+
+
+def test_icub_tree_reads_motors():
+    """The iCub's coupling is folded into the tree (it reads the motor vector)."""
+    robot = nj.robots.icub("table")
+    tree = kinematics._state(robot)["tree"]
+    assert tree.reads == "motors"
+    assert len(tree.levels) == 14  # 15 body depths, a fixed body folded away
