@@ -12,7 +12,9 @@ sizes:
   collision, position, orientation, pointing), the total per posture, which is
   what an optimizer evaluates.
 
-Each is the median over ``--repeats`` timed calls (after one untimed call);
+Each is the median over ``--repeats`` timed calls (after one untimed call),
+the functions of one batch size timed interleaved (one call of each per round,
+so that a loaded machine slows them alike);
 its compile time (``lower`` + ``compile``, with JAX's persistent compilation
 cache off unless ``--use-cache``) is reported too. The CPU peer is C
 MuJoCo in a Python loop: ``mj_kinematics`` plus ``mj_geomDistance`` on every
@@ -22,7 +24,9 @@ one core and on all cores with a ``multiprocessing`` pool; the ratios of (b) to
 those are quoted. ``--baseline-contacts FILE`` also times (b) and (c) with
 another implementation of the contact module (for example the golden-section
 version, ``git show 2940c52:ngik_jax/contacts.py > old.py``), for a
-before/after ratio measured in the same run.
+before/after ratio measured in the same run; ``--baseline-treefk FILE`` does
+the same for the tree kinematics (``git show 6576104:ngik_jax/treefk.py``),
+alone or together with ``--baseline-contacts``.
 
 JAX picks the device (set ``JAX_PLATFORMS=cpu`` to force the CPU); the device
 name is reported. Outputs, in ``--out`` (default ``benchmarks/results``):
@@ -124,11 +128,13 @@ def _load_contacts_module(path: str):
     return module
 
 
-def build_functions(robot, world, contacts_module=None) -> dict:
+def build_functions(robot, world, contacts_module=None, treefk_module=None) -> dict:
     """The jitted batch functions (a), (b), (c): ``fn(Q (B, n_motors)) -> array``.
 
     With ``contacts_module``, (b) and (c) use its ``build_pair_table`` and
-    ``pair_distances`` instead of the library's (patched in while tracing).
+    ``pair_distances`` instead of the library's (patched in while tracing);
+    with ``treefk_module``, (a), (b) and (c) use its ``build`` and
+    ``kinematics`` (the tree kinematics path) instead of the library's.
     """
     import jax
     import jax.numpy as jnp
@@ -160,42 +166,61 @@ def build_functions(robot, world, contacts_module=None) -> dict:
     fns = {"kinematics": kin, "kinematics+contacts": kin_contacts, "full cost": full}
     out = {}
     for name, f in fns.items():
-        if contacts_module is not None and name == "kinematics":
+        if contacts_module is not None and treefk_module is None and name == "kinematics":
             continue
-        out[name] = dict(fn=jax.jit(jax.vmap(f)), contacts_module=contacts_module if name != "kinematics" else None)
+        out[name] = dict(fn=jax.jit(jax.vmap(f)), contacts_module=contacts_module if name != "kinematics" else None,
+                         treefk_module=treefk_module)
     return out
 
 
-def time_function(entry: dict, robot, batch: int, repeats: int, seed: int = 0) -> dict:
-    """Compile and time one batch function: median and min over ``repeats`` calls."""
+def compile_function(entry: dict, robot, batch: int, seed: int = 0):
+    """``(compiled, Q, compile_s)``: one batch function compiled for ``batch`` postures."""
     import jax
     import jax.numpy as jnp
 
     from ngik_jax import kinematics
 
     Q = jnp.asarray(robot.random_postures(np.random.default_rng(seed), batch), jnp.float32)
-    module = entry["contacts_module"]
-    saved = kinematics.pair_distances, kinematics._state(robot)["table"]
+    module, tmod = entry["contacts_module"], entry.get("treefk_module")
+    st = kinematics._state(robot)
+    saved = kinematics.pair_distances, st["table"], kinematics.treefk, st["tree"]
     try:
         if module is not None:  # swap the contact implementation in while tracing
             kinematics.pair_distances = module.pair_distances
-            kinematics._state(robot)["table"] = module.build_pair_table(
-                robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
+            st["table"] = module.build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
+        if tmod is not None:  # and the tree kinematics
+            kinematics.treefk = tmod
+            st["tree"] = tmod.build(robot.mj_model)
         t = time.perf_counter()
         compiled = entry["fn"].lower(Q).compile()
         compile_s = time.perf_counter() - t
     finally:
-        kinematics.pair_distances = saved[0]
-        kinematics._state(robot)["table"] = saved[1]
+        kinematics.pair_distances, st["table"], kinematics.treefk, st["tree"] = saved
     jax.block_until_ready(compiled(Q))
-    times = []
+    return compiled, Q, compile_s
+
+
+def time_functions(entries: dict, robot, batch: int, repeats: int) -> dict:
+    """Compile every entry for ``batch``, then time them interleaved (one call of each per round).
+
+    Returns:
+      name -> dict of the median and min over ``repeats`` calls.
+    """
+    import jax
+
+    comp = {name: compile_function(entry, robot, batch) for name, entry in entries.items()}
+    times = {name: [] for name in comp}
     for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(compiled(Q))
-        times.append(time.perf_counter() - t)
-    med = float(np.median(times))
-    return dict(batch=batch, compile_s=compile_s, median_s=med, min_s=float(np.min(times)),
-                rate=batch / med, us_per_posture=med / batch * 1e6)
+        for name, (compiled, Q, _) in comp.items():
+            t = time.perf_counter()
+            jax.block_until_ready(compiled(Q))
+            times[name].append(time.perf_counter() - t)
+    out = {}
+    for name, ts in times.items():
+        med = float(np.median(ts))
+        out[name] = dict(batch=batch, compile_s=comp[name][2], median_s=med, min_s=float(np.min(ts)),
+                         rate=batch / med, us_per_posture=med / batch * 1e6)
+    return out
 
 
 # ---------------------------------------------------------------------- report
@@ -232,7 +257,7 @@ def markdown(result: dict) -> str:
     base = [n for n in names if n.startswith("baseline ")]
     for n in base:
         new = n.removeprefix("baseline ")
-        lines.append(f"- speed-up of {new} over the baseline contacts: " + ", ".join(
+        lines.append(f"- speed-up of {new} over the baseline: " + ", ".join(
             f"{result['jax'][new][i]['rate'] / result['jax'][n][i]['rate']:.1f}x at {b}"
             for i, b in enumerate(result["batches"])))
     return "\n".join(lines)
@@ -271,6 +296,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--c-seconds", type=float, default=2.0, help="duration of each C MuJoCo measurement")
     parser.add_argument("--workers", type=int, default=os.cpu_count(), help="processes for the C MuJoCo pool")
     parser.add_argument("--baseline-contacts", help="another contacts module file to time (b), (c) with")
+    parser.add_argument("--baseline-treefk", help="another treefk module file to time (a), (b), (c) with "
+                                                  "(with --baseline-contacts too: both swapped in)")
     parser.add_argument("--skip-c", action="store_true", help="skip the C MuJoCo peer")
     parser.add_argument("--use-cache", action="store_true",
                         help="allow JAX's persistent compilation cache (compile times are then cache loads)")
@@ -297,8 +324,11 @@ def main(argv=None) -> dict:
 
     table = kinematics._state(robot)["table"]
     entries = build_functions(robot, world)
-    if args.baseline_contacts:
-        base = build_functions(robot, world, _load_contacts_module(args.baseline_contacts))
+    if args.baseline_contacts or args.baseline_treefk:
+        base = build_functions(
+            robot, world,
+            _load_contacts_module(args.baseline_contacts) if args.baseline_contacts else None,
+            _load_contacts_module(args.baseline_treefk) if args.baseline_treefk else None)
         entries.update({f"baseline {k}": v for k, v in base.items()})
 
     result = dict(
@@ -309,15 +339,16 @@ def main(argv=None) -> dict:
         python=platform.python_version(), jax_version=jax.__version__, mujoco_version=mujoco.__version__,
         xla_flags=os.environ.get("XLA_FLAGS", ""),
         compilation_cache=str(jax.config.jax_compilation_cache_dir) if args.use_cache else None,
-        baseline_contacts=args.baseline_contacts, jax={}, c_mujoco={},
+        baseline_contacts=args.baseline_contacts, baseline_treefk=args.baseline_treefk, jax={}, c_mujoco={},
     )
-    for name, entry in entries.items():
-        result["jax"][name] = []
-        for batch in batches:
-            r = time_function(entry, robot, batch, args.repeats)
+    result["jax"] = {name: [] for name in entries}
+    for batch in batches:
+        rows = time_functions(entries, robot, batch, args.repeats)
+        for name, r in rows.items():
             result["jax"][name].append(r)
             print(f"{name:32s} batch {batch:7d}: {r['rate']:10.4g} postures/s "
                   f"({r['us_per_posture']:.2f} us each), compile {r['compile_s']:.1f} s", flush=True)
+    result["load_avg_after"] = os.getloadavg()
     if not args.skip_c:
         for mode in ("geom_distance", "collision"):
             result["c_mujoco"][mode] = {}

@@ -29,9 +29,12 @@ Every pair reduces to one of three kinds, each computed exactly in closed form
 Speed: this runs for every posture of every population, batched with
 ``jax.vmap``. It is written structure-of-arrays (each quantity an array over
 the pairs of one kind, with x, y and z as separate arrays), so everything is
-elementwise and XLA fuses each kind into a few vectorized loops; the geom
-gathers are written so that vmap batches them batch-major (see
-:func:`pair_distances`); only the capsules' axes (third rotation columns) and
+elementwise and XLA fuses each kind into a few vectorized loops. The
+arithmetic (:func:`distances`) is written once for any layout: on the tree
+kinematics path it runs inside the tree pass's batch-last layout (each array
+(n_pairs, batch), postures the fast axis), otherwise (:func:`pair_distances`,
+vmapped) the geom gathers are written so that vmap batches them batch-major;
+only the capsules' axes (third rotation columns) and
 the boxes' rotations are read; each kind is padded to a whole number of SIMD
 vectors; the output is assembled by one concatenation and one static
 permutation. ``benchmarks/throughput.py`` measures it: on the iCub table scene

@@ -133,7 +133,10 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
     if st["tree"] is not None:
         tree = st["tree"]
         extra = None
-        if want and st["table"] is not None and pair_distances is _contacts.pair_distances:
+        # the contacts run inside the tree pass, in its layout (not when a
+        # benchmark swaps in another contacts or tree module)
+        if (want and st["table"] is not None and pair_distances is _contacts.pair_distances
+                and getattr(tree, "reads", None) is not None):
             table = st["table"]
 
             def extra(gpos, grot, take, nb):  # contacts in the tree pass's own (batch-last) layout
@@ -142,7 +145,7 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
         outs = treefk.kinematics(
             tree, q if getattr(tree, "reads", "qpos") == "motors" else qpos,
             jnp.asarray(world.mocap_pos, jnp.float32), jnp.asarray(world.mocap_quat, jnp.float32),
-            *(() if extra is None else (extra,)))
+            *(() if extra is None else (extra, npair)))
         xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = outs[:6]
         if extra is not None:
             dist = outs[6]

@@ -348,7 +348,16 @@ def _plain(tree, x, mocap_pos, mocap_quat, extra=None):
     return _assemble(_core(tree, x, mocap_pos, mocap_quat, 0), 0, extra)
 
 
-def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None):
+def _under_vmap(args) -> bool:
+    """True when an argument is being batched by ``jax.vmap`` right now."""
+    try:
+        from jax._src.interpreters.batching import BatchTracer
+    except ImportError:  # pragma: no cover - JAX internals moved
+        return False
+    return any(isinstance(a, BatchTracer) for a in args)
+
+
+def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size=None):
     """Body, site and geom poses of one posture.
 
     Written for one posture; under ``jax.vmap`` a custom batching rule runs
@@ -368,6 +377,7 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None):
         of batch axes, last): computed in that layout and returned last, as a
         (k,) array per posture (the contact distances, see
         :func:`ngik_jax.contacts.distances`).
+      extra_size: ``k``, when known (saves tracing the unbatched graph under vmap).
 
     Returns:
       ``(xpos (nbody,3), xmat (nbody,3,3), site_pos, site_mat, geom_pos, geom_mat)``,
@@ -376,12 +386,20 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None):
     dtype = jnp.float32
     args = (jnp.asarray(x, dtype), jnp.asarray(mocap_pos, dtype), jnp.asarray(mocap_quat, dtype))
 
-    @jax.custom_batching.custom_vmap
-    def fk(x, mp, mq):
+    def plain(x, mp, mq):
         return _plain(tree, x, mp, mq, extra)
 
-    @fk.def_vmap
-    def _rule(axis_size, in_batched, x, mp, mq):
+    def shapes_only(x, mp, mq):
+        # Under vmap only the rule runs, but custom_vmap traces its function
+        # first: give it a stand-in of the right shapes instead of the whole graph.
+        out = []
+        for anchor, _, _ in (tree.body, tree.site, tree.geom):
+            out += [jnp.zeros((len(anchor), 3), dtype), jnp.zeros((len(anchor), 3, 3), dtype)]
+        if extra is not None:
+            out.append(jnp.zeros((extra_size,), dtype))
+        return tuple(out)
+
+    def rule(axis_size, in_batched, x, mp, mq):
         # batch axis (0 where batched) moved last; unbatched arguments broadcast
         def last(a, batched):
             return jnp.moveaxis(a, 0, -1) if batched else jnp.broadcast_to(a[..., None], a.shape + (axis_size,))
@@ -392,6 +410,9 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None):
 
     @jax.custom_jvp
     def f(x, mp, mq):
+        stub = _under_vmap((x, mp, mq)) and (extra is None or extra_size is not None)
+        fk = jax.custom_batching.custom_vmap(shapes_only if stub else plain)
+        fk.def_vmap(rule)
         return fk(x, mp, mq)
 
     @f.defjvp
