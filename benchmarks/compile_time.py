@@ -59,7 +59,7 @@ print("RESULT " + json.dumps(dict(
     import_s=t_import - t0, setup_s=t_setup - t_import, first_solve_s=t_first - t_setup,
     second_solve_s=t_second - t_first, total_s=t_first - t0, cost=float(res.cost),
     n_evals=int(res.n_evals), platform=jax.devices()[0].platform, jax_version=jax.__version__,
-    cache_dir=str(jax.config.jax_compilation_cache_dir))))
+    cache_dir=str(jax.config.jax_compilation_cache_dir), ngik_jax=nj.__file__)))
 """
 
 
@@ -67,8 +67,9 @@ def run_child(cache: Path, scene: str, max_evals: int, root: Path = ROOT) -> dic
     env = dict(os.environ, NGIK_JAX_CACHE="1", NGIK_JAX_CACHE_DIR=str(cache))
     env["PYTHONPATH"] = os.pathsep.join([str(root)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     t = time.perf_counter()
+    # cwd=root: ``python -c`` puts the working folder first on sys.path
     out = subprocess.run([sys.executable, "-c", _CHILD, scene, str(max_evals)], env=env, capture_output=True,
-                         text=True, check=False)
+                         text=True, check=False, cwd=root)
     wall = time.perf_counter() - t
     line = next((ln for ln in out.stdout.splitlines() if ln.startswith("RESULT ")), None)
     if out.returncode != 0 or line is None:
