@@ -349,6 +349,10 @@ def main(argv=None) -> dict:
             print(f"{name:32s} batch {batch:7d}: {r['rate']:10.4g} postures/s "
                   f"({r['us_per_posture']:.2f} us each), compile {r['compile_s']:.1f} s", flush=True)
     result["load_avg_after"] = os.getloadavg()
+    try:  # peak device memory over all batches (GPU backends report it; CPU does not)
+        result["peak_bytes"] = float(jax.devices()[0].memory_stats()["peak_bytes_in_use"])
+    except Exception:  # noqa: BLE001
+        result["peak_bytes"] = None
     if not args.skip_c:
         for mode in ("geom_distance", "collision"):
             result["c_mujoco"][mode] = {}
