@@ -246,9 +246,10 @@ class Cost:
         """Parameters with some terms' pytrees replaced (same structure and shapes).
 
         Args:
-          params: dict term name -> a whole new params pytree for that term (the
-            same structure and shapes as :attr:`params`; e.g.
-            ``dict(cost.params["reach"], target=new_target)``); or keywords.
+          params: dict term name -> new params for that term: a whole pytree
+            of the same structure and shapes as :attr:`params`, or, for a
+            term whose params are a dict, a dict of just the entries to change
+            (``{"reach": {"target": new_target}}``); or keywords.
 
         Returns:
           dict name -> params for every term, cast to the defaults' dtypes.
@@ -261,6 +262,11 @@ class Cost:
         for name, p in new.items():
             if name not in self._terms:
                 raise unknown_name("cost term", name, self.names)
+            if isinstance(p, Mapping) and isinstance(out[name], Mapping) and set(p) < set(out[name]):
+                p = {**out[name], **p}  # a partial update of a dict of params
+            elif isinstance(p, Mapping) and isinstance(out[name], Mapping) and not set(p) <= set(out[name]):
+                bad = sorted(set(p) - set(out[name]), key=str)[0]
+                raise unknown_name(f"parameter of term {name!r}", bad, tuple(out[name]))
             ref = jax.tree_util.tree_structure(out[name])
             if jax.tree_util.tree_structure(p) != ref:
                 raise ShapeError(f"parameters of term {name!r} must have structure {ref}")

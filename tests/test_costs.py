@@ -397,14 +397,24 @@ def test_with_params_rejects_bad_shapes(cost):
     good = dict(cost.params["pos"])
     with pytest.raises(nj.ShapeError, match=r"\(3,\)"):
         cost.with_params(pos={**good, "target": np.zeros(2)})
+    with pytest.raises(nj.UnknownNameError, match="parameter of term 'pos'"):
+        cost.with_params(pos={"targte": np.zeros(3)})
     with pytest.raises(nj.ShapeError, match="structure"):
-        cost.with_params(pos={"target": np.zeros(3)})
+        cost.with_params(pos=np.zeros(3))
     with pytest.raises(nj.InvalidParameterError, match="NaN"):
         cost.with_params(pos={**good, "target": np.array([0.0, np.nan, 0.0])})
     with pytest.raises(nj.UnknownNameError, match="did you mean"):
         cost.with_params(pos_sphre=good)
     out = cost.with_params(pos={**good, "target": np.ones(3, np.float64)})
     assert out["pos"]["target"].dtype == jnp.float32 and out["ori"] is cost.params["ori"]
+
+
+def test_with_params_merges_a_partial_dict(cost):
+    out = cost.with_params(pos={"target": np.full(3, 0.5)})
+    np.testing.assert_array_equal(out["pos"]["target"], np.full(3, 0.5, np.float32))
+    for k, v in cost.params["pos"].items():
+        if k != "target":
+            np.testing.assert_array_equal(out["pos"][k], v)
 
 
 def _bad_inputs(toy):
