@@ -380,7 +380,9 @@ def load_robot(
       coupling: ``(motor_names, A, b)`` with ``qpos = A @ q + b``; default: the
         identity over hinge and slide joints (free and ball joints fixed).
       lower, upper: (n_motors,) motor limits; default: the joint ranges
-        (unlimited hinges get [-pi, pi], unlimited slides [-1, 1] m).
+        (unlimited hinges get [-pi, pi], unlimited slides [-1, 1] m); with a
+        coupling, a motor named after a joint takes that joint's range and
+        any other motor gets [-pi, pi].
       home: (n_motors,) home posture; default: keyframe ``"home"`` when the model
         has one and no coupling is given, else the clipped zero posture.
       home_weights: (n_motors,) home-posture weights; default ones.
@@ -443,7 +445,10 @@ def load_robot(
         if len(set(names)) != len(names):
             raise ModelError("coupling motor names must be unique")
         coup = Coupling(names, A, b)
-        dlo, dhi = np.full(len(names), -np.pi), np.full(len(names), np.pi)
+        # a motor named after a joint takes that joint's range by default; others get [-pi, pi]
+        ranges = dict(zip(default_coupling.motor_names, zip(dlo, dhi)))
+        dlo = np.array([ranges.get(nm, (-np.pi, np.pi))[0] for nm in names])
+        dhi = np.array([ranges.get(nm, (-np.pi, np.pi))[1] for nm in names])
     n = len(coup.motor_names)
     lo = _vector(lower, n, "lower", dlo)
     hi = _vector(upper, n, "upper", dhi)

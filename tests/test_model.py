@@ -509,3 +509,17 @@ def test_constants_import_neither_jax_nor_mujoco():
     )
     root = Path(models.__file__).resolve().parent.parent
     subprocess.run([sys.executable, "-c", code], check=True, cwd=root)
+
+
+def test_a_coupling_keeps_the_ranges_of_motors_named_after_joints():
+    from conftest import TOY_XML
+
+    import ngik_jax as nj
+
+    m = mujoco.MjModel.from_xml_string(TOY_XML)
+    A = np.zeros((m.nq, 2))
+    A[0, 0] = 1.0  # motor "j0" drives joint j0
+    A[1, 1] = A[2, 1] = 1.0  # motor "fold" drives j1 and j2 together
+    r = nj.load_robot(TOY_XML, coupling=(["j0", "fold"], A, np.zeros(m.nq)))
+    np.testing.assert_allclose(r.lower, [-3.0, -np.pi])
+    np.testing.assert_allclose(r.upper, [3.0, np.pi])
