@@ -3,7 +3,8 @@
 Small builds (4 problems a round, population 32, 1000 evaluations a solve,
 3 rounds, no edges) of maps (a) reach, (c) bimanual, (i) reach in the
 obstacle scene and (j) unscrewing. Each compiles its own solver, which is
-what this file's time goes to. The nodes are checked with C MuJoCo: the task
+what this file's time goes to, so only (a) is in the default run (``-m slow``
+runs the others). The nodes are checked with C MuJoCo: the task
 vectors are what the postures give, no declared pair penetrates, and the
 map's own constraint (hand height, hand gap, pinch) roughly holds.
 """
@@ -74,7 +75,9 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", list(CASES))
+# reach runs by default; the others compile a solver each (20 to 40 s on 2 cores) and
+# notebook 04 (run by default, tests/test_notebooks.py) builds bimanual and unscrew maps too
+@pytest.mark.parametrize("name", [n if n == "reach" else pytest.param(n, marks=pytest.mark.slow) for n in CASES])
 def test_small_map_builds(name):
     spec = maps.MAPS[name]()
     rm, stats = Grower(spec, SMALL).grow(seed=0)

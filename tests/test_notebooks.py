@@ -5,8 +5,8 @@ Every notebook is executed top to bottom with nbclient at the tiny size
 checkout (``PYTHONPATH``) and shares the persistent JAX compilation cache with
 the rest of the test run (00, 01 and 06 compile the same solver, so the cache
 serves the later ones). A failing cell fails the test with that cell's source
-and error. The heaviest notebooks (many optimizers, several maps) are marked
-``slow``.
+and error. Every notebook runs in the default test run (about 7 minutes cold
+on 2 CPU cores for all seven), so a notebook that breaks fails CI.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ pytest.importorskip("ipykernel")
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
-SLOW = {"02_optimizers", "04_bimanual_and_beyond", "05_your_robot"}  # several solver compiles each: minutes on 2 CPU cores
+SLOW: set[str] = set()  # every notebook runs in the default test run
 CELL_TIMEOUT_S = 900
 
 
