@@ -42,6 +42,7 @@ import ngik_jax as nj
 from ngik_jax.robots import icub
 t_import = time.perf_counter()
 robot = icub(sys.argv[1])
+# throughput.full_cost, written out: the child may run in an older tree (--compare) without it
 cost = nj.compose(
     home=nj.costs.home_posture(robot),
     collision=nj.costs.collision(robot, weight=10.0),

@@ -42,18 +42,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import ngik_jax as nj  # noqa: E402
+from benchmarks.throughput import full_cost  # noqa: E402
 from roadmap import maps  # noqa: E402
 from roadmap.grower import Grower, GrowSettings  # noqa: E402
-
-
-def full_cost(robot):
-    return nj.compose(
-        home=nj.costs.home_posture(robot),
-        collision=nj.costs.collision(robot, weight=10.0),
-        position=nj.costs.position(robot, "l_palm", (0.3, 0.15, 0.1), weight=100.0),
-        orientation=nj.costs.orientation(robot, "l_palm", axis=(1, 0, 0), target=(0, 0, 1)),
-        pointing=nj.costs.pointing(robot, "gaze", "l_palm"),
-    )
 
 
 def throughput(robot, cost, k: int, batch: int, repeats: int) -> dict:
@@ -113,7 +104,8 @@ def plot(out: dict, file: Path) -> None:
     for ax in axes:
         ax.set_xscale("log", base=2)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.lines:
+            ax.legend(fontsize=8)
     fig.suptitle(out["device"], fontsize=9)
     fig.tight_layout()
     fig.savefig(file, dpi=130)

@@ -128,6 +128,19 @@ def _load_contacts_module(path: str):
     return module
 
 
+def full_cost(robot):
+    """The five-term cost the benchmarks time: home, collision, position, orientation, pointing."""
+    import ngik_jax as nj
+
+    return nj.compose(
+        home=nj.costs.home_posture(robot),
+        collision=nj.costs.collision(robot, weight=10.0),
+        position=nj.costs.position(robot, "l_palm", (0.3, 0.15, 0.1), weight=100.0),
+        orientation=nj.costs.orientation(robot, "l_palm", axis=(1, 0, 0), target=(0, 0, 1)),
+        pointing=nj.costs.pointing(robot, "gaze", "l_palm"),
+    )
+
+
 def build_functions(robot, world, contacts_module=None, treefk_module=None) -> dict:
     """The jitted batch functions (a), (b), (c): ``fn(Q (B, n_motors)) -> array``.
 
@@ -139,16 +152,9 @@ def build_functions(robot, world, contacts_module=None, treefk_module=None) -> d
     import jax
     import jax.numpy as jnp
 
-    import ngik_jax as nj
     from ngik_jax import kinematics
 
-    cost = nj.compose(
-        home=nj.costs.home_posture(robot),
-        collision=nj.costs.collision(robot, weight=10.0),
-        position=nj.costs.position(robot, "l_palm", (0.3, 0.15, 0.1), weight=100.0),
-        orientation=nj.costs.orientation(robot, "l_palm", axis=(1, 0, 0), target=(0, 0, 1)),
-        pointing=nj.costs.pointing(robot, "gaze", "l_palm"),
-    )
+    cost = full_cost(robot)
 
     def checksum(P):
         return sum(jnp.sum(x) for x in (P.frame_pos, P.frame_rot, P.geom_pos, P.geom_rot))
