@@ -161,16 +161,24 @@ class Solver:
         """Total costs of a population ``X`` (pop, n_motors) for one problem (JAX)."""
         return jax.vmap(lambda q: self._evaluate(q, problem).total)(X)
 
+    def _objective_with_terms(self, X, problem: Problem):
+        """``(totals (pop,), CostValue of each member)``: the optimizer's objective with the terms as aux."""
+        value = jax.vmap(lambda q: self._evaluate(q, problem))(X)
+        return value.total, value
+
     def _solve_one(self, q0, key, problem: Problem, opt_params):
         s = self.settings
+        # The terms of the best member come out of the generation that found
+        # it (has_aux), not from evaluating the cost once more after the run:
+        # that would put a second copy of the cost graph into the program
+        # (about a third of its compile time on the CPU).
         res = minimize(
-            self.optimizer, self.objective, q0, key, data=problem, params=opt_params,
+            self.optimizer, self._objective_with_terms, q0, key, data=problem, params=opt_params,
             lower=self._lower, upper=self._upper, max_evals=s["max_evals"],
             patience_evals=s["patience_evals"], sigma_tol=s["sigma_tol"],
-            noise_std=s["noise_std"], limit_penalty=s["limit_penalty"],
+            noise_std=s["noise_std"], limit_penalty=s["limit_penalty"], has_aux=True,
         )
-        value = self._evaluate(res.x, problem)
-        return res, value
+        return res._replace(aux=None), res.aux
 
     # ------------------------------------------------------------ host side
     def problem(self, world: World | None = None, params: Mapping | None = None,

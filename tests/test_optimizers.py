@@ -509,6 +509,32 @@ def test_noise_changes_samples_but_reported_cost_is_noise_free(driver_runs):
     assert r.cost[2] < 0.01  # still a good posture for the expected cost
 
 
+def test_aux_is_the_returned_points_own_without_and_with_noise():
+    # has_aux: the objective's per-member output for x comes back with it;
+    # under noise it is the noise-free re-evaluation, like cost.
+    def with_aux(X, target):
+        c = sphere(X, target)
+        return c, {"offset": X - target, "close": c < 1e-3}
+
+    def one(noise_std):
+        return minimize(xnes(D), with_aux, jnp.zeros(D), jax.random.key(1), data=DRIVER_TARGET,
+                        noise_std=noise_std, max_evals=600, has_aux=True)
+
+    r = jax.jit(jax.vmap(one))(jnp.array([0.0, 0.05]))
+    np.testing.assert_allclose(r.aux["offset"], r.x - DRIVER_TARGET, rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(r.aux["close"], np.asarray(r.cost) < 1e-3)
+    assert r.aux["close"].dtype == bool
+    assert minimize(xnes(D), sphere, jnp.zeros(D), jax.random.key(1), data=DRIVER_TARGET, max_evals=60).aux is None
+
+
+def test_aux_must_be_per_member():
+    bad = lambda X, t: (sphere(X, t), jnp.zeros(3))  # noqa: E731  (no population axis)
+    with pytest.raises(InvalidParameterError, match="leading population axis"):
+        minimize(xnes(D), bad, jnp.zeros(D), jax.random.key(0), data=DRIVER_TARGET, max_evals=60, has_aux=True)
+    with pytest.raises(InvalidParameterError, match=r"\(costs, aux\)"):
+        minimize(xnes(D), sphere, jnp.zeros(D), jax.random.key(0), data=DRIVER_TARGET, max_evals=60, has_aux=True)
+
+
 def test_sigma_tol_stops_a_converged_run(driver_runs):
     assert int(driver_runs.stop_reason[1]) == STOP_SIGMA_TOL
     assert int(driver_runs.n_evals[1]) < 1000

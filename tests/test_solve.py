@@ -103,6 +103,17 @@ def test_every_registry_optimizer_optimizes_through_the_solver(toy, reach, toy_t
         assert within_limits(toy, res.q), name
 
 
+def test_terms_are_those_of_the_returned_posture(toy, toy_solver, reach, toy_targets):
+    # The terms come from the generation that found q (the optimizer's aux),
+    # not from a second evaluation: they must still be q's own.
+    p = reach_params(reach, toy_targets[2])
+    res = toy_solver.solve(np.zeros(3), seed=1, params=p)
+    again = toy_solver.evaluate(res.q[None], toy_solver.problem(params=p))
+    np.testing.assert_allclose(res.terms["reach"], again.terms["reach"][0], rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(res.cost, sum(res.terms.values()), rtol=1e-6)
+    assert bool(res.feasible) == bool(again.feasible[0])
+
+
 def test_noise_changes_samples_but_reported_cost_is_noise_free(toy, reach, toy_targets):
     p = reach_params(reach, toy_targets[1])
     noisy = nj.Solver(toy, reach, popsize=16, max_evals=1600, patience_evals=None, noise_std=0.05)
@@ -110,6 +121,7 @@ def test_noise_changes_samples_but_reported_cost_is_noise_free(toy, reach, toy_t
     problem = noisy.problem(params=p)
     clean_cost = float(noisy.evaluate(res.q[None], problem).total[0])
     np.testing.assert_allclose(res.cost, clean_cost, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(res.terms["reach"], clean_cost, rtol=1e-5, atol=1e-9)
     # the best-so-far was ranked on noisy costs: its recorded (noisy) value is
     # not the posture's noise-free cost
     assert abs(float(res.history_cost[-1]) - clean_cost) > 1e-6

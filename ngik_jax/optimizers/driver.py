@@ -80,6 +80,10 @@ class MinimizeResult(NamedTuple):
         padded the same way.
       n_nonfinite: () int32, evaluations that returned NaN or +-inf.
       stop_reason: () int32 code, see :data:`STOP_REASONS`.
+      aux: with ``has_aux``, the objective's auxiliary output for ``x`` (the
+        row of the generation that found it; re-evaluated without noise like
+        ``cost``); NaN (False for booleans) if no finite cost was seen.
+        None without ``has_aux``.
     """
 
     x: Array
@@ -91,6 +95,7 @@ class MinimizeResult(NamedTuple):
     history_evals: Array
     n_nonfinite: Array
     stop_reason: Array
+    aux: Any = None
 
 
 class _Loop(NamedTuple):
@@ -108,6 +113,7 @@ class _Loop(NamedTuple):
     history_cost: Array
     history_evals: Array
     stop_reason: Array
+    best_aux: Any
 
 
 def stop_reason_name(code: int | Array) -> str:
@@ -183,6 +189,7 @@ class _Static(NamedTuple):
     use_noise: bool
     bounded: bool
     improve_rtol: float
+    has_aux: bool
 
 
 class _Dynamic(NamedTuple):
@@ -202,13 +209,24 @@ def _clip(X: Array, dyn: _Dynamic, cfg: _Static) -> Array:
     return jnp.clip(X, dyn.lower, dyn.upper) if cfg.bounded else X
 
 
+def _call(objective: Objective, X: Array, dyn: _Dynamic, cfg: _Static) -> tuple[Array, Any]:
+    """``(costs (n,), aux)``: the objective's output, aux None without ``has_aux``."""
+    out = objective(X, dyn.data)
+    if not cfg.has_aux:
+        return out, None
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise InvalidParameterError(f"with has_aux the objective must return (costs, aux), got {type(out).__name__}")
+    return out
+
+
 def _evaluate(
     objective: Objective, key: Array, X: Array, dyn: _Dynamic, cfg: _Static
-) -> tuple[Array, Array]:
-    """``(raw (n,), penalised (n,))`` costs of a population.
+) -> tuple[Array, Array, Any]:
+    """``(raw (n,), penalised (n,), aux)`` of a population.
 
     ``raw`` is the objective at the clipped (and, with noise, perturbed and
-    clipped) sample; ``penalised`` adds ``limit_penalty * |X - clip(X)|^2``.
+    clipped) sample; ``penalised`` adds ``limit_penalty * |X - clip(X)|^2``;
+    ``aux`` is the objective's auxiliary output (None without ``has_aux``).
     """
     Xc = _clip(X, dyn, cfg)
     if cfg.use_noise:
@@ -216,10 +234,10 @@ def _evaluate(
         Xc_eval = _clip(X + dyn.noise_std * noise, dyn, cfg)
     else:
         Xc_eval = Xc
-    raw = objective(Xc_eval, dyn.data)
+    raw, aux = _call(objective, Xc_eval, dyn, cfg)
     if not cfg.bounded:
-        return raw, raw
-    return raw, raw + dyn.limit_penalty * jnp.sum((X - Xc) ** 2, axis=-1)
+        return raw, raw, aux
+    return raw, raw + dyn.limit_penalty * jnp.sum((X - Xc) ** 2, axis=-1), aux
 
 
 def _stop_code(
@@ -244,7 +262,7 @@ def _generation(
     X, state = optimizer.ask(k_ask, c.opt_state, dyn.params)
     n_new = optimizer.n_new_evals(state)
     real = jnp.arange(optimizer.popsize) < n_new
-    raw, penalised = _evaluate(objective, k_noise, X, dyn, cfg)
+    raw, penalised, aux = _evaluate(objective, k_noise, X, dyn, cfg)
     told = jnp.where(real, sanitize_costs(penalised), jnp.inf)
     state = optimizer.tell(X, told, state, dyn.params)
     found = jnp.where(real, sanitize_costs(raw), jnp.inf)
@@ -270,12 +288,35 @@ def _generation(
         + jnp.sum(real & ~jnp.isfinite(penalised)).astype(jnp.int32),
         history_cost=c.history_cost.at[slot].set(best_cost),
         history_evals=c.history_evals.at[slot].set(n_evals),
+        best_aux=jax.tree_util.tree_map(lambda new, old: jnp.where(better, new[i], old), aux, c.best_aux),
     )
     return c._replace(stop_reason=_stop_code(optimizer, state, c, dyn, cfg))
 
 
+def _aux_template(optimizer: Optimizer, objective: Objective, cfg: _Static, x0: Array, dyn: _Dynamic) -> Any:
+    """One row of the objective's aux output, NaN-filled (False for booleans); None without aux.
+
+    Only shapes are traced (:func:`jax.eval_shape`): nothing is evaluated.
+    """
+    if not cfg.has_aux:
+        return None
+    X = jax.ShapeDtypeStruct((optimizer.popsize, x0.shape[0]), x0.dtype)
+    _, aux = jax.eval_shape(lambda X: _call(objective, X, dyn, cfg), X)
+
+    def fill(leaf):
+        if not leaf.shape or leaf.shape[0] != optimizer.popsize:
+            raise InvalidParameterError(
+                f"with has_aux, every aux leaf needs a leading population axis of {optimizer.popsize}, got {leaf.shape}"
+            )
+        dtype = leaf.dtype
+        value = jnp.nan if jnp.issubdtype(dtype, jnp.inexact) else 0
+        return jnp.full(leaf.shape[1:], value, dtype)
+
+    return jax.tree_util.tree_map(fill, aux)
+
+
 def _start(
-    optimizer: Optimizer, cfg: _Static, x0: Array, key: Array, dyn: _Dynamic
+    optimizer: Optimizer, objective: Objective, cfg: _Static, x0: Array, key: Array, dyn: _Dynamic
 ) -> _Loop:
     """Initial loop carry."""
     key, k_init = jax.random.split(key)
@@ -293,6 +334,7 @@ def _start(
         history_cost=jnp.full((cfg.horizon,), jnp.inf, x0.dtype),
         history_evals=jnp.zeros((cfg.horizon,), jnp.int32),
         stop_reason=zero,
+        best_aux=_aux_template(optimizer, objective, cfg, x0, dyn),
     )
 
 
@@ -301,9 +343,11 @@ def _finish(
 ) -> MinimizeResult:
     """Pad the histories and, under noise, re-evaluate the returned point."""
     filled = jnp.arange(cfg.horizon) < end.n_gens
-    cost = end.best_cost
+    cost, aux = end.best_cost, end.best_aux
     if cfg.use_noise:
-        cost = sanitize_costs(objective(end.best_x[None], dyn.data))[0]
+        costs, aux = _call(objective, end.best_x[None], dyn, cfg)
+        cost = sanitize_costs(costs)[0]
+        aux = jax.tree_util.tree_map(lambda a: a[0], aux)
     return MinimizeResult(
         x=end.best_x,
         cost=cost,
@@ -314,6 +358,7 @@ def _finish(
         history_evals=jnp.where(filled, end.history_evals, end.n_evals),
         n_nonfinite=end.n_nonfinite,
         stop_reason=end.stop_reason,
+        aux=aux,
     )
 
 
@@ -330,7 +375,7 @@ def _run(
     end = jax.lax.while_loop(
         lambda c: c.stop_reason == STOP_RUNNING,
         lambda c: _generation(optimizer, objective, cfg, dyn, c),
-        _start(optimizer, cfg, x0, key, dyn),
+        _start(optimizer, objective, cfg, x0, key, dyn),
     )
     return _finish(end, objective, cfg, dyn)
 
@@ -361,6 +406,7 @@ def minimize(
     limit_penalty: float | Array = 1e3,
     history_len: int | None = None,
     improve_rtol: float = 1e-6,
+    has_aux: bool = False,
 ) -> MinimizeResult:
     """Minimise ``objective`` with ``optimizer``, entirely on device.
 
@@ -403,6 +449,10 @@ def minimize(
       history_len: length of the history buffers (static); default
         ``ceil(max_evals / popsize)``, at most 65536.
       improve_rtol: relative improvement that resets the patience counter.
+      has_aux: the objective returns ``(costs (n,), aux)``, ``aux`` a pytree
+        whose leaves have a leading axis n (e.g. per-term values); the
+        result's ``aux`` holds the row of the returned ``x``, so nothing
+        needs evaluating again after the run (static).
 
     Returns:
       A :class:`MinimizeResult`.
@@ -442,6 +492,7 @@ def minimize(
         use_noise,
         lower is not None or upper is not None,
         float(improve_rtol),
+        bool(has_aux),
     )
     lower, upper = (None if b is None else jnp.asarray(b) for b in (lower, upper))
     dyn = _Dynamic(data, params, lower, upper, sigma_tol, noise_std, limit_penalty)
