@@ -156,6 +156,8 @@ class _Goal:
     q: np.ndarray
     node: int | None
     task_error: float | None
+    task: np.ndarray | None = None  # a task-space goal's point
+    map: str | None = None
 
 
 def _key(u: int, v: int) -> tuple[int, int]:
@@ -319,7 +321,7 @@ class Planner:
         if map is not None:
             t = as_float_array(goal, (rm.task_dim(map),), "task-space goal")
             ids, d = rm.nearest_task(t, 1, map)
-            return _Goal(rm.postures()[ids[0]], int(ids[0]), float(d[0]))
+            return _Goal(rm.postures()[ids[0]], int(ids[0]), float(d[0]), t, map)
         if isinstance(goal, numbers.Integral) and not isinstance(goal, bool):
             node = rm._node_id(goal)
             return _Goal(rm.postures()[node], node, None)
@@ -353,8 +355,10 @@ class Planner:
         Args:
           start_q: (n,) start posture, radians.
           goal: a roadmap node id (int); or an (n,) goal posture; or, with
-            ``map``, an (m,) point of that map's task space (the goal is the
-            map's node nearest to it in task space).
+            ``map``, an (m,) point of that map's task space: the goal is the
+            map's node nearest to it in task space among those the roadmap
+            connects to the start (``Plan.goal_task_error`` says how far it
+            is from the point).
           map: the map of a task-space goal.
           world_key: hashable token of the current world (see
             :func:`world_key_from_arrays`), passed to the edge checker and
@@ -364,8 +368,9 @@ class Planner:
           The plan.
 
         Raises:
-          PlanningError: empty roadmap or map, goal disconnected from the
-            start, or every path blocked in this world.
+          PlanningError: empty roadmap or map, goal (or, for a task-space
+            goal, every node of its map) disconnected from the start, or
+            every path blocked in this world.
           ShapeError, InvalidParameterError, UnknownNameError: bad input.
         """
         t0 = time.perf_counter()
@@ -382,12 +387,29 @@ class Planner:
         pts = np.vstack([rm.postures(), start, target.q])
         try:
             self._join(s_id, start, target, g_id)
+            if target.task is not None and not nx.has_path(self._graph, s_id, g_id):
+                target = self._reachable_task_goal(s_id, target)
+                g_id = target.node
             path = self._lazy_astar(s_id, g_id, pts, world, world_key, stats)
         finally:
             self._graph.remove_nodes_from([n, n + 1])
         result = self._make_plan(path, pts, target, world_key, stats)
         stats.time_s = time.perf_counter() - t0
         return result
+
+    def _reachable_task_goal(self, s_id: int, target: _Goal) -> _Goal:
+        """The map's node nearest to a task point among those connected to the start."""
+        rm = self.roadmap
+        reach = nx.node_connected_component(self._graph, s_id)
+        ids, d = rm.nearest_task(target.task, len(rm.tasks(target.map)), target.map)
+        for i, x in zip(ids.tolist(), d.tolist()):
+            if i in reach:
+                return _Goal(rm.postures()[i], int(i), float(x), target.task, target.map)
+        raise PlanningError(
+            f"no path: no node of map {target.map!r} is connected to the start's "
+            f"{self.k_connect} nearest nodes in the roadmap (disconnected "
+            "components; grow or connect the roadmap further)"
+        )
 
     def _join(
         self, s_id: int, start: np.ndarray, target: _Goal, g_id: int

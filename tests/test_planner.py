@@ -262,6 +262,15 @@ def test_unreachable_goals_and_empty_maps_raise_planning_error():
         planner.plan([0.0, 0.0], island)
     with pytest.raises(PlanningError, match="blocked"):  # encloses the start
         planner.plan([0.0, 0.0], 24, world_key=(0.5, 0.5, 0.7))
+    # a task-space goal nearest to the island goes to the nearest node the
+    # start can reach, and says how far that is from the point
+    plan = planner.plan([0.0, 0.0], [4.0, 4.0], map="grid")
+    assert plan.goal_node == 24 and plan.nodes[-1] == 24  # the grid's corner (1, 1)
+    np.testing.assert_allclose(plan.goal_task_error, 3.0 * math.sqrt(2))
+    rm.add_map("islands", task_dim=2)
+    rm.add_nodes([[7.0, 7.0], [8.0, 8.0]], [[0.5, 0.5], [0.6, 0.6]], [0.0, 0.0], map="islands")
+    with pytest.raises(PlanningError, match="no node of map 'islands' is connected"):
+        planner.plan([0.0, 0.0], [0.5, 0.5], map="islands")
     rm.add_map("empty", task_dim=2)
     with pytest.raises(PlanningError, match="empty"):
         Planner(rm, DiscChecker()).plan([0.0, 0.0], [0.5, 0.5], map="empty")
