@@ -422,7 +422,7 @@ def test_nelder_mead_follows_scipy_iteration_by_iteration(adaptive):
 
 
 def test_nelder_mead_minimum_matches_scipy_in_float32():
-    f = lambda X, _: _nm_quadratic(X)  # noqa: E731
+    f = lambda X, _: _nm_quadratic(X)
     r = jax.jit(
         lambda k: minimize(
             nelder_mead(3), f, jnp.zeros(3), k, max_evals=2000, sigma_tol=1e-5
@@ -528,7 +528,7 @@ def test_aux_is_the_returned_points_own_without_and_with_noise():
 
 
 def test_aux_must_be_per_member():
-    bad = lambda X, t: (sphere(X, t), jnp.zeros(3))  # noqa: E731  (no population axis)
+    bad = lambda X, t: (sphere(X, t), jnp.zeros(3))
     with pytest.raises(InvalidParameterError, match="leading population axis"):
         minimize(xnes(D), bad, jnp.zeros(D), jax.random.key(0), data=DRIVER_TARGET, max_evals=60, has_aux=True)
     with pytest.raises(InvalidParameterError, match=r"\(costs, aux\)"):
@@ -542,7 +542,7 @@ def test_sigma_tol_stops_a_converged_run(driver_runs):
 
 def test_patience_stops_on_a_plateau():
     opt = xnes(D, popsize=10)
-    flat = lambda X, _: jnp.ones(X.shape[0])  # noqa: E731
+    flat = lambda X, _: jnp.ones(X.shape[0])
     r = minimize(
         opt,
         flat,

@@ -1,0 +1,148 @@
+"""Benchmark: where a full-cost evaluation's time goes (an ablation, plus XLA's cost model).
+
+The five-term cost of ``benchmarks/throughput.py`` (home, collision, position,
+orientation, pointing on the iCub table scene) is timed whole, then with each
+term left out, then each term alone, and the kinematics pass by itself (with
+and without the contact distances). Every variant is ``jit(vmap(f))`` over the
+same batch and returns one number per posture, so they differ only in the work
+done (XLA removes what a variant does not use); they are timed interleaved, one
+call of each per round, and the medians reported. For each variant the table
+also gives XLA's own estimate of its floating-point operations and bytes
+accessed per posture (``compiled.cost_analysis()``), which do not depend on
+the machine's load, and the rate those imply.
+
+Outputs: the Markdown table (printed) and ``profile_cost_<platform>.json`` in
+``--out`` (default ``benchmarks/results``).
+
+Usage::
+
+    python benchmarks/profile_cost.py                   # batch 3000 (CPU size)
+    python benchmarks/profile_cost.py --batch 1000000   # a GPU
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def variants(robot, world) -> dict:
+    """name -> ``f(q) -> ()``: the full cost, leave-one-out, each term alone, and kinematics."""
+    import jax.numpy as jnp
+    from throughput import full_cost
+
+    import ngik_jax as nj
+    from ngik_jax import kinematics
+
+    cost = full_cost(robot)
+    names = list(cost.names)
+
+    def of(c):
+        return lambda q: c.evaluate(kinematics.forward(robot, q, world, contacts=c.needs_contacts), q, world).total
+
+    out = {"full cost": of(cost)}
+    for n in names:
+        out[f"without {n}"] = of(nj.compose(**{k: cost.terms[k] for k in names if k != n}))
+    for n in names:
+        out[f"{n} alone"] = of(nj.compose(**{n: cost.terms[n]}))
+    out["kinematics (frames, no contacts)"] = lambda q: jnp.sum(
+        kinematics.forward(robot, q, world, contacts=False).frame_pos)
+    out["kinematics + contact distances"] = lambda q: jnp.sum(kinematics.forward(robot, q, world).contact_dist)
+    return out
+
+
+def cost_model(compiled, batch: int) -> tuple[float | None, float | None]:
+    """XLA's (flops, bytes accessed) per posture, None where the backend gives none."""
+    try:
+        ca = compiled.cost_analysis()
+    except Exception:
+        return None, None
+    if isinstance(ca, list | tuple):
+        ca = ca[0] if ca else {}
+    if not ca:
+        return None, None
+    f, b = ca.get("flops"), ca.get("bytes accessed")
+    return (None if f is None else float(f) / batch), (None if b is None else float(b) / batch)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--batch", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved timing rounds (median)")
+    ap.add_argument("--scene", default="table")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
+    args = ap.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+
+    import ngik_jax as nj
+
+    robot = nj.robots.icub(args.scene)
+    world = nj.default_world(robot)
+    Q = jnp.asarray(robot.random_postures(np.random.default_rng(0), args.batch), jnp.float32)
+    compiled, rows = {}, {}
+    for name, f in variants(robot, world).items():
+        t = time.perf_counter()
+        compiled[name] = jax.jit(jax.vmap(f)).lower(Q).compile()
+        jax.block_until_ready(compiled[name](Q))
+        flops, nbytes = cost_model(compiled[name], args.batch)
+        rows[name] = dict(compile_s=time.perf_counter() - t, flops=flops, bytes=nbytes, times=[])
+        print(f"compiled {name} in {rows[name]['compile_s']:.1f} s", flush=True)
+    for _ in range(args.repeats):
+        for name, c in compiled.items():
+            t = time.perf_counter()
+            jax.block_until_ready(c(Q))
+            rows[name]["times"].append(time.perf_counter() - t)
+    full = float(np.median(rows["full cost"]["times"]))
+    for r in rows.values():
+        med = float(np.median(r["times"]))
+        r.update(median_s=med, rate=args.batch / med, ns_per_posture=med / args.batch * 1e9, share_of_full=med / full)
+        r["gflops_achieved"] = None if r["flops"] is None else r["flops"] * r["rate"] / 1e9
+        r["gbytes_per_s"] = None if r["bytes"] is None else r["bytes"] * r["rate"] / 1e9
+
+    dev = jax.devices()[0]
+    g = lambda x, f: "" if x is None else f.format(x)
+    lines = [
+        f"Where the full cost's time goes: {robot.name}, {len(robot.pairs.geom1)} contact pairs, batch {args.batch}, "
+        f"{dev.platform}: {getattr(dev, 'device_kind', '')}, median of {args.repeats} interleaved rounds",
+        "",
+        "| variant | postures/s | ns a posture | time / full cost | XLA flops a posture | XLA bytes a posture "
+        "| achieved GFLOP/s | achieved GB/s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in rows.items():
+        lines.append(
+            f"| {name} | {r['rate']:.3g} | {r['ns_per_posture']:.1f} | {r['share_of_full']:.2f} | "
+            f"{g(r['flops'], '{:.3g}')} | {g(r['bytes'], '{:.3g}')} | {g(r['gflops_achieved'], '{:.3g}')} | "
+            f"{g(r['gbytes_per_s'], '{:.3g}')} |"
+        )
+    table = "\n".join(lines)
+    print("\n" + table)
+    result = dict(
+        device=f"{dev.platform}: {getattr(dev, 'device_kind', '')}", platform=dev.platform, batch=args.batch,
+        repeats=args.repeats, scene=args.scene, cpu_count=os.cpu_count(), python=platform.python_version(),
+        jax_version=jax.__version__, date=time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        load=os.getloadavg()[0] if hasattr(os, "getloadavg") else None, rows=rows, table=table,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"profile_cost_{dev.platform}.json"
+    path.write_text(json.dumps(result, indent=2))
+    print(f"\nwrote {path}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
