@@ -22,8 +22,10 @@ Conventions (documented departures from the paper's printed formulas):
 * collision: number of penetrating declared pairs (hard), plus an optional
   penetration-depth part.
 
-The examples build a two-link planar arm from a few lines of MJCF (a real
-robot is loaded the same way, or with :func:`ngik_jax.robots.icub`) and call
+The examples use the shipped two-link planar arm
+(:func:`ngik_jax.robots.two_link_arm`; a robot of one's own is loaded from its
+MJCF with :func:`ngik_jax.load_robot`, the iCub with
+:func:`ngik_jax.robots.icub`) and call
 a term's function directly, ``term.fn(poses, q, world, term.params)``; in
 practice terms are composed with :func:`compose` and evaluated by a
 :class:`~ngik_jax.Solver`. ``tests/test_doctests.py`` runs them.
@@ -398,9 +400,7 @@ def home_posture(robot, *, home: Any = None, weights: Any = None, weight: float 
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> t = nj.costs.home_posture(arm, home=[0.0, 0.0], weights=[1.0, 3.0])
@@ -469,16 +469,16 @@ def collision(robot, *, depth_weight: float = 0.0, margin: float = 0.0, ignore: 
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/>'
-      ...                     '<geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/></body>'
-      ...                     '<body name="ball" mocap="true" pos=".6 0 0"><geom size=".05"/></body>'
-      ...                     '</worldbody></mujoco>')
-      >>> t, q, world = nj.costs.collision(arm), np.zeros(1), nj.default_world(arm)
+      >>> arm = nj.robots.two_link_arm()
+      >>> t, q, world = nj.costs.collision(arm), np.zeros(2), nj.default_world(arm)
       >>> float(t.fn(nj.forward(arm, q, world), q, world, t.params))
       0.0
-      >>> world = nj.move(arm, world, "ball", pos=(0.2, 0.0, 0.0))     # onto the arm
+      >>> world = nj.move(arm, world, "ball", pos=(0.2, 0.0, 0.0))     # onto the upper link
       >>> float(t.fn(nj.forward(arm, q, world), q, world, t.params))
       1.0
+      >>> free = nj.costs.collision(arm, ignore="upper")               # its pairs left out
+      >>> float(free.fn(nj.forward(arm, q, world), q, world, free.params))
+      0.0
     """
     if robot.npair == 0:
         raise InvalidParameterError(f"robot {robot.name!r} declares no contact pairs")
@@ -528,9 +528,7 @@ def position(robot, frame: str, target: Any, *, mask: Any = (1, 1, 1), shape: st
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> point = nj.costs.position(arm, "tip", (0.5, 0.0, 0.0))
@@ -596,9 +594,7 @@ def orientation(robot, frame: str, *, axis: Any = (0, 0, 1), target: Any = (0, 0
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> along = nj.costs.orientation(arm, "tip", axis=(1, 0, 0), target=(1, 0, 0))
@@ -650,9 +646,7 @@ def pointing(robot, frame: str, target: Any, *, axis: Any = (0, 0, 1), distance:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> ahead = nj.costs.pointing(arm, "tip", (1.0, 0.0, 0.0), axis=(1, 0, 0))
@@ -704,9 +698,7 @@ def repel(robot, a: str, b: Any, *, min_distance: float, mask: Any = (1, 1, 1), 
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.zeros(2)                                   # the tip at (0.6, 0, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> t = nj.costs.repel(arm, "tip", (0.5, 0.0, 0.0), min_distance=0.2)

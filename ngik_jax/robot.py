@@ -96,22 +96,9 @@ class Robot:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('''
-      ... <mujoco model="arm">
-      ...   <compiler angle="radian"/>
-      ...   <worldbody>
-      ...     <body name="upper"><joint name="shoulder" axis="0 0 1" range="-2 2"/>
-      ...       <geom name="upper" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
-      ...       <body name="fore" pos=".3 0 0"><joint name="elbow" axis="0 0 1"/>
-      ...         <geom name="fore" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
-      ...         <site name="tip" pos=".3 0 0"/>
-      ...       </body>
-      ...     </body>
-      ...     <body name="ball" mocap="true" pos=".5 .3 0"><geom name="ball" size=".05"/></body>
-      ...   </worldbody>
-      ... </mujoco>''')
+      >>> arm = nj.robots.two_link_arm()
       >>> arm.name, arm.n_motors, arm.motor_names, arm.mocap_names
-      ('arm', 2, ('shoulder', 'elbow'), ('ball',))
+      ('two_link_arm', 2, ('shoulder', 'elbow'), ('ball',))
       >>> arm.lower.tolist(), arm.upper.tolist()       # the joint range; unlimited hinges get [-pi, pi]
       ([-2.0, -3.141592653589793], [2.0, 3.141592653589793])
       >>> arm.frame("tip"), arm.motor("elbow"), arm.npair, arm.pairs.names   # the ball against both links
@@ -402,27 +389,18 @@ def load_robot(
       ShapeError, InvalidParameterError: bad limits, home or coupling.
 
     Example:
-      A two-joint arm whose motors are its hinges (the default), and the same
-      model with one motor driving both joints through a coupling
-      ``qpos = A @ q + b`` (limits are then given explicitly):
+      The shipped two-joint arm (the file behind
+      :func:`ngik_jax.robots.two_link_arm`) loaded from its path, its motors
+      its hinges (the default); a one-joint body from an MJCF string; and the
+      arm's compiled model with one motor driving both joints through a
+      coupling ``qpos = A @ q + b`` (limits are then given explicitly):
 
-      >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('''
-      ... <mujoco model="arm">
-      ...   <compiler angle="radian"/>
-      ...   <worldbody>
-      ...     <body name="upper"><joint name="shoulder" axis="0 0 1" range="-2 2"/>
-      ...       <geom name="upper" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
-      ...       <body name="fore" pos=".3 0 0"><joint name="elbow" axis="0 0 1"/>
-      ...         <geom name="fore" type="capsule" fromto="0 0 0 .3 0 0" size=".02"/>
-      ...         <site name="tip" pos=".3 0 0"/>
-      ...       </body>
-      ...     </body>
-      ...     <body name="ball" mocap="true" pos=".5 .3 0"><geom name="ball" size=".05"/></body>
-      ...   </worldbody>
-      ... </mujoco>''')
+      >>> import numpy as np, models, ngik_jax as nj
+      >>> arm = nj.load_robot(models.path(nj.robots.TWO_LINK_ARM))
       >>> arm.motor_names, arm.contacts, arm.kinematics
       (('shoulder', 'elbow'), 'primitive', 'tree')
+      >>> nj.load_robot('<mujoco><worldbody><body><joint name="a"/><geom size=".1"/></body></worldbody></mujoco>').motor_names
+      ('a',)
       >>> one = nj.load_robot(arm.mj_model, coupling=(["both"], [[1.0], [0.5]], [0.0, 0.0]),
       ...                     lower=[-1.0], upper=[1.0], name="one motor")
       >>> one.n_motors, one.qpos(np.array([0.4])).tolist()

@@ -1,4 +1,4 @@
-"""Ready robots: the iCub upper body in its scenes."""
+"""Ready robots: the iCub upper body in its scenes, and a two-link example arm."""
 
 from __future__ import annotations
 
@@ -7,9 +7,12 @@ from models.icub import constants as icub_constants
 from ngik_jax.errors import unknown_name
 from ngik_jax.robot import Robot, load_robot
 
-__all__ = ["icub", "ICUB_SCENES"]
+__all__ = ["ICUB_SCENES", "TWO_LINK_ARM", "icub", "two_link_arm"]
 
 ICUB_SCENES = tuple(icub_constants.SCENES)
+
+TWO_LINK_ARM = "toy/two_link_arm.xml"
+"""The two-link arm's MJCF file, relative to ``models.MODELS_DIR`` (use ``models.path``)."""
 
 
 def icub(scene: str = "table", *, contacts: str = "auto") -> Robot:
@@ -38,3 +41,32 @@ def icub(scene: str = "table", *, contacts: str = "auto") -> Robot:
         name=f"{icub_constants.MODEL_NAME}/{scene}",
         contacts=contacts,
     )
+
+
+def two_link_arm(*, contacts: str = "auto") -> Robot:
+    """A planar two-link arm and a movable ball: the model of the docstring examples.
+
+    Two 0.3 m capsule links (bodies and geoms ``"upper"`` and ``"fore"``) turn
+    about +z at the joints ``"shoulder"`` (range [-2, 2] rad) and ``"elbow"``
+    (unlimited, so [-pi, pi]); at ``q = 0`` both lie along +x and the site
+    ``"tip"`` is at (0.6, 0, 0). The ball (a mocap body, radius 0.05 m) starts
+    at (0.5, 0.3, 0), clear of the arm at ``q = 0``, and is paired with both
+    links. It compiles in seconds, so it suits examples and quick experiments;
+    the MJCF is the shipped file :data:`TWO_LINK_ARM`.
+
+    Args:
+      contacts: ``"auto"``, ``"primitive"`` or ``"mjx"`` (see :func:`load_robot`).
+
+    Returns:
+      The :class:`~ngik_jax.Robot` (named ``"two_link_arm"``).
+
+    Example:
+      >>> import numpy as np, ngik_jax as nj
+      >>> arm = nj.robots.two_link_arm()
+      >>> arm.name, arm.motor_names, arm.mocap_names, arm.pairs.names
+      ('two_link_arm', ('shoulder', 'elbow'), ('ball',), ('ball|upper', 'ball|fore'))
+      >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
+      >>> np.asarray(nj.forward(arm, q, contacts=False).frame_pos[arm.frame("tip")], float).round(3).tolist()
+      [0.3, 0.3, 0.0]
+    """
+    return load_robot(models.path(TWO_LINK_ARM), contacts=contacts)

@@ -6,8 +6,8 @@ with postures. Several concatenate into one task space with :func:`concat`.
 Like cost terms, each is a pure function ``fn(poses, q, world, params)``;
 calling a :class:`TaskFn` gives its (dim,) float32 vector.
 
-The examples use a two-link planar arm built from a few lines of MJCF, bent
-at the elbow; ``tests/test_doctests.py`` runs them. The ``+ 0.0`` only turns a
+The examples use the shipped two-link planar arm
+(:func:`ngik_jax.robots.two_link_arm`), bent at the elbow; ``tests/test_doctests.py`` runs them. The ``+ 0.0`` only turns a
 printed ``-0.0`` into ``0.0``.
 """
 
@@ -116,9 +116,7 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> xy = nj.tasks.position(arm, "tip", mask=(1, 1, 0))
@@ -150,9 +148,7 @@ def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1),
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> pointing = nj.tasks.rotation(arm, "tip", axis=(1, 0, 0))
@@ -185,9 +181,7 @@ def distance(robot, a: str, b: Any) -> TaskFn:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> reach = nj.tasks.distance(arm, "tip", (0.0, 0.0, 0.0))
@@ -220,9 +214,7 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> bearing = nj.tasks.angle(arm, (0.0, 0.0, 0.0), "tip", axes=(0, 1))
@@ -263,14 +255,12 @@ def motor(robot, names: Sequence[str] | str) -> TaskFn:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
-      >>> elbow = nj.tasks.motor(arm, "j1")
+      >>> elbow = nj.tasks.motor(arm, "elbow")
       >>> np.asarray(elbow(poses, q, None), float).round(3).tolist(), elbow.labels
-      ([1.571], ('j1',))
+      ([1.571], ('elbow',))
     """
     names = [names] if isinstance(names, str) else names
     if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
@@ -298,14 +288,12 @@ def concat(*tasks: TaskFn) -> TaskFn:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
-      >>> both = nj.tasks.concat(nj.tasks.position(arm, "tip", mask=(1, 1, 0)), nj.tasks.motor(arm, "j1"))
+      >>> both = nj.tasks.concat(nj.tasks.position(arm, "tip", mask=(1, 1, 0)), nj.tasks.motor(arm, "elbow"))
       >>> both.dim, both.labels
-      (3, ('tip.x', 'tip.y', 'j1'))
+      (3, ('tip.x', 'tip.y', 'elbow'))
       >>> np.asarray(both(poses, q, None), float).round(3).tolist()
       [0.3, 0.3, 1.571]
     """

@@ -45,13 +45,10 @@ def default_world(robot) -> World:
 
     Example:
       >>> import ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/>'
-      ...                     '<geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/></body>'
-      ...                     '<body name="ball" mocap="true" pos=".6 0 0"><geom size=".05"/></body>'
-      ...                     '</worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> world = nj.default_world(arm)
       >>> arm.mocap_names, world.mocap_pos.tolist(), world.mocap_quat.tolist()
-      (('ball',), [[0.6000000238418579, 0.0, 0.0]], [[1.0, 0.0, 0.0, 0.0]])
+      (('ball',), [[0.5, 0.30000001192092896, 0.0]], [[1.0, 0.0, 0.0, 0.0]])
     """
     m = robot.mj_model
     pos = np.zeros((m.nmocap, 3))
@@ -84,10 +81,7 @@ def move(robot, world: World, name: str, pos: Any = None, quat: Any = None) -> W
 
     Example:
       >>> import ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/>'
-      ...                     '<geom type="capsule" fromto="0 0 0 .3 0 0" size=".02"/></body>'
-      ...                     '<body name="ball" mocap="true" pos=".6 0 0"><geom size=".05"/></body>'
-      ...                     '</worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> world = nj.move(arm, nj.default_world(arm), "ball", pos=(0.3, 0.2, 0.0), quat=(0, 0, 0, 2))
       >>> world.mocap_pos.tolist(), world.mocap_quat.tolist()
       ([[0.30000001192092896, 0.20000000298023224, 0.0]], [[0.0, 0.0, 0.0, 1.0]])

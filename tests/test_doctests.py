@@ -2,9 +2,10 @@
 
 Cost terms and :func:`ngik_jax.compose` (``ngik_jax.costs``), task functions
 (``ngik_jax.tasks``), the world helpers (``ngik_jax.world``), robot loading
-(``ngik_jax.robot``), and the roadmap and planner basics (``roadmap.graph``,
-``roadmap.planner``). The examples use arms of one or two links built from a
-few lines of MJCF, so the whole module runs in seconds (no iCub compile).
+(``ngik_jax.robot``), the shipped example arm (``ngik_jax.robots``), and the
+roadmap and planner basics (``roadmap.graph``, ``roadmap.planner``). The
+examples use the shipped two-link arm (``nj.robots.two_link_arm()``), so the
+whole module runs in seconds (no iCub compile).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ MODULES = {  # module: the fewest examples it must hold (so a lost docstring sho
     "ngik_jax.tasks": 7,
     "ngik_jax.world": 2,
     "ngik_jax.robot": 2,
+    "ngik_jax.robots": 1,
     "roadmap.graph": 5,
     "roadmap.planner": 2,
 }
@@ -48,6 +50,7 @@ COMBINATORS = [
     ("ngik_jax.tasks", ["task", "position", "rotation", "distance", "angle", "motor", "concat"]),
     ("ngik_jax.world", ["default_world", "move"]),
     ("ngik_jax.robot", ["load_robot", "Robot"]),
+    ("ngik_jax.robots", ["two_link_arm"]),
     ("roadmap.graph", ["Roadmap"]),
     ("roadmap.planner", ["Planner", "world_key_from_arrays"]),
 ]
