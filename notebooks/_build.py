@@ -540,9 +540,14 @@ rm
 
 Nodes are the palm positions of the map's postures, coloured by their cost;
 edges are grey; the dashed box is the region the map was asked to cover.
+`plot_map` draws into axes of yours (`ax=`); without them it returns a new
+matplotlib figure, and given a file path it writes a PNG (as below) and
+returns the path.
 '''),
     code('''
-display(Image(filename=str(roadmap.plot_map(rm, OUT / "reach_map.png"))))
+fig, ax = plt.subplots(figsize=(7.2, 6), layout="constrained")
+roadmap.plot_map(rm, ax=ax)
+plt.show()
 '''),
     md('''
 ## Plan

@@ -1,10 +1,11 @@
 """Pictures of roadmaps and plans: task-space maps, posture strips and GIFs.
 
-Three kinds of picture, all headless-safe and written as files:
+Three kinds of picture, all headless-safe:
 
 * :func:`plot_map`: one map of a roadmap in its task space (nodes coloured by
-  their cost, edges as thin lines, a planned path highlighted), a PNG drawn
-  with matplotlib's Agg canvas (pyplot and the global backend are untouched).
+  their cost, edges as thin lines, a planned path highlighted), a matplotlib
+  figure drawn on its own Agg canvas (pyplot and the global backend are
+  untouched) or into the caller's axes, saved as a PNG when a path is given.
 * :func:`render_postures`: the robot at a few postures (e.g. a plan's
   waypoints) as a grid of offscreen MuJoCo renders, one PNG.
 * :func:`animate`: the planned motion as an animated GIF.
@@ -82,16 +83,17 @@ _TARGET_RGBA = (0.9, 0.1, 0.1, 0.85)
 
 def plot_map(
     roadmap: Roadmap,
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | None = None,
     *,
+    ax: Any = None,
     map: str | None = None,
     dims: Sequence[int] | None = None,
     path_nodes: Sequence[int] | None = None,
     goal: Any = None,
     start: Any = None,
     title: str | None = None,
-) -> Path:
-    """Draw one map of a roadmap in its task space and save it as a PNG.
+) -> Path | Figure:
+    """Draw one map of a roadmap in its task space; save it as a PNG or return the figure.
 
     Nodes are the task vectors ``t`` of the map's postures, coloured by their
     cost (with a colour bar; logarithmic when the costs span more than two
@@ -101,9 +103,19 @@ def plot_map(
     ``goal`` is a star. The task-space box the map was grown in (from its
     description) is a dashed rectangle.
 
+    With ``path`` the figure is written as a PNG and the path returned (what
+    scripts and the ``trm`` command use); without it nothing is written and
+    the :class:`matplotlib.figure.Figure` is returned, to show in a notebook
+    (``display(fig)``, or the figure as a cell's last value) or to edit. With
+    ``ax`` the map is drawn into those axes (e.g. one panel of
+    ``plt.subplots``) and its colour bar added to their figure.
+
     Args:
       roadmap: the roadmap.
-      path: the PNG file to write (parent folders are created).
+      path: the PNG file to write (parent folders are created), or None to
+        write nothing.
+      ax: matplotlib axes to draw into (3-D axes, ``projection="3d"``, for a
+        3-D plot); None: a new figure of its own (7.2 x 6 inches).
       map: the map to draw; may be left out when the roadmap has one map.
       dims: task-space coordinates to draw: two (a 2-D plot, a projection
         when the task space has more) or three (a 3-D plot). Default:
@@ -116,11 +128,14 @@ def plot_map(
       title: the title; default the map's name and size.
 
     Returns:
-      The path of the written file.
+      The :class:`~pathlib.Path` of the written file when ``path`` is given,
+      else the figure (the one holding ``ax`` when given).
 
     Raises:
       UnknownNameError: no such map, or a path node id out of range.
-      InvalidParameterError: ``map`` left out with several maps; bad dims.
+      InvalidParameterError: ``map`` left out with several maps; bad dims;
+        ``ax`` not matplotlib axes, or 2-D axes for a 3-D plot (or 3-D axes
+        for a 2-D one).
       ShapeError: ``goal`` of the wrong size.
     """
     name = _pick_map(roadmap, map)
@@ -133,9 +148,12 @@ def plot_map(
     segs = pts[row[_map_edges(roadmap, name)]] if len(ids) else np.zeros((0, 2, m))
     route = _path_points(roadmap, path_nodes, row, pts)
     goal_pt, start_pt = _goal_point(goal, m, "goal"), _goal_point(start, m, "start")
-    fig = Figure(figsize=(7.2, 6.0), dpi=110, layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot(projection="3d" if len(dims) == 3 else None)
+    if ax is None:
+        fig = Figure(figsize=(7.2, 6.0), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot(projection="3d" if len(dims) == 3 else None)
+    else:
+        fig = _check_axes(ax, three=len(dims) == 3)
     desc = roadmap.meta.maps[name]
     box = _task_box(desc, m)
     if box is not None and len(dims) == 2 and dims[0] != dims[1]:
@@ -148,7 +166,20 @@ def plot_map(
     if len(dims) == 3:
         ax.set_zlabel(labels[2])
     ax.set_title(title or _map_title(roadmap, name, len(ids), len(segs), m, dims))
-    return _save_figure(fig, path)
+    root = fig.figure  # the whole figure when ``ax`` sits in a subfigure
+    return root if path is None else _save_figure(root, path)
+
+
+def _check_axes(ax: Any, *, three: bool) -> Any:
+    """The (sub)figure of the caller's axes, once they suit the plot (2-D or 3-D)."""
+    from matplotlib.axes import Axes
+
+    if not isinstance(ax, Axes):
+        raise InvalidParameterError(f"ax must be matplotlib axes, got {type(ax).__name__}")
+    if (ax.name == "3d") != three:
+        want = 'a 3-D plot needs 3-D axes (projection="3d")' if three else "a 2-D plot needs 2-D axes"
+        raise InvalidParameterError(f"{want}; got {ax.name!r} axes")
+    return ax.figure
 
 
 def _pick_map(roadmap: Roadmap, map: str | None) -> str:

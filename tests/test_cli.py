@@ -143,6 +143,39 @@ def test_plot_map_draws_nodes_and_a_highlighted_path(robot, tmp_path):
     assert three.std() > 10
 
 
+def test_plot_map_without_a_path_returns_the_figure_and_writes_nothing(robot, tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    monkeypatch.chdir(tmp_path)
+    rm = reach_like_roadmap(robot)
+    fig = plot_map(rm, path_nodes=[0, 5, 9], goal=[0.3, 0.2])
+    assert isinstance(fig, Figure) and list(tmp_path.iterdir()) == []
+    ax = fig.axes[0]  # the map, then its colour bar
+    assert len(fig.axes) == 2 and ax.get_xlabel() == "x (m)" and "reach" in ax.get_title()
+    assert any(len(c.get_offsets()) == 60 for c in ax.collections)  # the 60 nodes
+    assert any(line.get_label() == "planned path" and len(line.get_xdata()) == 3 for line in ax.lines)
+    fig.canvas.draw()  # a figure of its own (Agg canvas), drawable as it is
+    assert np.asarray(fig.canvas.buffer_rgba()).std() > 10
+
+
+def test_plot_map_draws_into_given_axes_and_saves_their_whole_figure(robot, tmp_path):
+    from matplotlib.figure import Figure
+
+    rm = reach_like_roadmap(robot)
+    fig = Figure(figsize=(9, 4))
+    left, right = fig.subplots(1, 2)
+    assert plot_map(rm, ax=right, title="right panel") is fig
+    assert right.get_title() == "right panel" and not left.has_data() and right.has_data()
+    assert len(fig.axes) == 3  # the two panels and the right one's colour bar
+    sub = Figure().subfigures(1, 2)[1]  # axes in a subfigure: the whole figure is returned
+    assert plot_map(rm, ax=sub.add_subplot()) is sub.figure
+    out = plot_map(rm, tmp_path / "panels" / "two.png", ax=left)
+    assert out == tmp_path / "panels" / "two.png"
+    assert iio.imread(out).shape[:2] == (400, 900)  # the whole 9 x 4 inch figure at 100 dpi
+    three = Figure().add_subplot(projection="3d")
+    assert plot_map(reach_like_roadmap(robot, n=10, dim=3), ax=three) is three.figure
+
+
 def test_plot_map_rejects_bad_arguments(robot, tmp_path):
     rm = reach_like_roadmap(robot, n=10)
     with pytest.raises(UnknownNameError, match="reach"):
@@ -153,6 +186,15 @@ def test_plot_map_rejects_bad_arguments(robot, tmp_path):
         plot_map(rm, tmp_path / "m.png", goal=[0.1, 0.2, 0.3])
     with pytest.raises(InvalidParameterError, match="dims"):
         plot_map(rm, tmp_path / "m.png", dims=(0, 5))
+    from matplotlib.figure import Figure
+
+    with pytest.raises(InvalidParameterError, match="matplotlib axes"):
+        plot_map(rm, ax=Figure())
+    with pytest.raises(InvalidParameterError, match="3-D axes"):
+        plot_map(reach_like_roadmap(robot, n=10, dim=3), ax=Figure().add_subplot())
+    with pytest.raises(InvalidParameterError, match="2-D axes"):
+        plot_map(rm, ax=Figure().add_subplot(projection="3d"))
+    assert not list(tmp_path.iterdir())
 
 
 # --------------------------------------------------------- command-line errors
