@@ -30,6 +30,7 @@ import os
 import secrets
 import struct
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -84,7 +85,7 @@ v into one of schema v + 1. Empty while only schema 1 exists."""
 # --------------------------------------------------------------------------- #
 
 
-def save(roadmap: Roadmap, path: str | os.PathLike[str]) -> None:
+def save(roadmap: Roadmap, path: str | os.PathLike[str]) -> Path:
     """Write a roadmap to a file, atomically (suggested suffix ``.trm``).
 
     The file is written to a temporary file in the same folder, flushed,
@@ -97,11 +98,14 @@ def save(roadmap: Roadmap, path: str | os.PathLike[str]) -> None:
         metadata; other attributes set directly on the graph are not.
       path: destination file.
 
+    Returns:
+      The :class:`~pathlib.Path` of the written file (``Path(path)``).
+
     Raises:
       InvalidParameterError: metadata not JSON-able.
       RoadmapFileError: the file cannot be written.
     """
-    _write_state(path, ROADMAP_MAGIC, SCHEMA_VERSION, roadmap_to_state(roadmap))
+    return _write_state(path, ROADMAP_MAGIC, SCHEMA_VERSION, roadmap_to_state(roadmap))
 
 
 def load(
@@ -143,7 +147,7 @@ def load(
 
 def save_checkpoint(
     path: str | os.PathLike[str], state: Mapping[str, Any]
-) -> None:
+) -> Path:
     """Write a resumable-build checkpoint, atomically and checksummed.
 
     Args:
@@ -153,11 +157,14 @@ def save_checkpoint(
         can be embedded with ``{f"roadmap.{k}": v for k, v in
         roadmap_to_state(rm).items()}``.
 
+    Returns:
+      The :class:`~pathlib.Path` of the written file (``Path(path)``).
+
     Raises:
       InvalidParameterError: non-str key, object array, non-JSON-able value.
       RoadmapFileError: the file cannot be written.
     """
-    _write_state(path, CHECKPOINT_MAGIC, CHECKPOINT_VERSION, state)
+    return _write_state(path, CHECKPOINT_MAGIC, CHECKPOINT_VERSION, state)
 
 
 def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -424,13 +431,14 @@ def _write_state(
     magic: bytes,
     version: int,
     state: Mapping[str, Any],
-) -> None:
+) -> Path:
     data = _pack(magic, version, state)  # validation errors before touching disk
     try:
         _atomic_write(os.fspath(path), data)
     except OSError as e:
         kind = _KINDS[magic]
         raise RoadmapFileError(f"cannot write {kind} file {path!r}: {e}") from e
+    return Path(path)
 
 
 def _atomic_write(path: str, data: bytes) -> None:

@@ -8,6 +8,7 @@ import os
 import struct
 import tempfile
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -81,14 +82,15 @@ def test_save_then_load_is_the_identity(tmp_path):
     rm = sample_roadmap()
     assert CROSS in {d["map"] for *_, d in rm.graph.edges(data=True)}
     path = tmp_path / "two_maps.trm"
-    save(rm, path)
+    assert save(rm, path) == path  # the written file's Path
     back = load(path, model_hash="ab12", motor_names=MOTORS)
     assert_identical(rm, back)
     assert back.meta.schema_version == SCHEMA_VERSION
     np.testing.assert_array_equal(back.nearest_task([0, 0], 2, map="right")[0],
                                   rm.nearest_task([0, 0], 2, map="right")[0])
-    save(back, tmp_path / "again.trm")  # deterministic bytes
-    assert (tmp_path / "again.trm").read_bytes() == path.read_bytes()
+    again = save(back, str(tmp_path / "again.trm"))  # a str path gives a Path too
+    assert isinstance(again, Path) and again == tmp_path / "again.trm"
+    assert again.read_bytes() == path.read_bytes()  # deterministic bytes
 
 
 def test_empty_roadmap_round_trips(tmp_path):
@@ -345,7 +347,7 @@ def test_checkpoint_round_trip_is_exact(tmp_path):
         "note": "résumé",
         "nothing": None,
     }
-    save_checkpoint(tmp_path / "g.ckpt", state)
+    assert save_checkpoint(str(tmp_path / "g.ckpt"), state) == tmp_path / "g.ckpt"
     back = load_checkpoint(tmp_path / "g.ckpt")
     assert list(back) == list(state)
     for k, v in state.items():
