@@ -98,6 +98,11 @@ def _ref(robot, relative_to):
     return None if relative_to is None else robot.frame(relative_to)
 
 
+def _labels(names, relative_to: str | None) -> tuple[str, ...]:
+    """Coordinate labels, naming the reference frame when there is one (``"tip.x in upper"``)."""
+    return tuple(names if relative_to is None else (f"{n} in {relative_to}" for n in names))
+
+
 def _select(mask) -> np.ndarray:
     return np.nonzero(np.asarray(fr.mask3(mask)))[0]
 
@@ -112,7 +117,9 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
       relative_to: express the position relative to this frame (origin and axes).
 
     Returns:
-      A :class:`TaskFn` of dimension ``sum(mask)`` (m).
+      A :class:`TaskFn` of dimension ``sum(mask)`` (m), its labels
+      ``"<frame>.x"``... (``"<frame>.x in <relative_to>"`` with a reference
+      frame).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
@@ -122,6 +129,9 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
       >>> xy = nj.tasks.position(arm, "tip", mask=(1, 1, 0))
       >>> np.asarray(xy(poses, q, None), float).round(3).tolist(), xy.labels
       ([0.3, 0.3], ('tip.x', 'tip.y'))
+      >>> in_fore = nj.tasks.position(arm, "tip", relative_to="fore")   # the forearm's origin and axes
+      >>> (np.asarray(in_fore(poses, q, None), float).round(3) + 0.0).tolist(), in_fore.labels
+      ([0.3, 0.0, 0.0], ('tip.x in fore', 'tip.y in fore', 'tip.z in fore'))
     """
     f, ref, sel = robot.frame(frame), _ref(robot, relative_to), _select(mask)
 
@@ -129,7 +139,7 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
         v = poses.frame_pos[f] - (0.0 if ref is None else poses.frame_pos[ref])
         return _relative(poses, ref, v)[sel]
 
-    return TaskFn(fn, len(sel), None, tuple(f"{frame}.{'xyz'[i]}" for i in sel),
+    return TaskFn(fn, len(sel), None, _labels([f"{frame}.{'xyz'[i]}" for i in sel], relative_to),
                   {"kind": "position", "frame": frame, "mask": np.asarray(mask, float).tolist(), "relative_to": relative_to})
 
 
@@ -144,7 +154,9 @@ def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1),
       relative_to: express it in this frame's axes; None: world axes.
 
     Returns:
-      A :class:`TaskFn` of dimension ``sum(mask)`` (unitless, in [-1, 1]).
+      A :class:`TaskFn` of dimension ``sum(mask)`` (unitless, in [-1, 1]), its
+      labels ``"<frame>.axis.x"``... (``"<frame>.axis.x in <relative_to>"``
+      with a reference frame).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
@@ -161,7 +173,7 @@ def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1),
     def fn(poses, q, world, p):
         return _relative(poses, ref, poses.frame_rot[f] @ p)[sel]
 
-    return TaskFn(fn, len(sel), ax, tuple(f"{frame}.axis.{'xyz'[i]}" for i in sel),
+    return TaskFn(fn, len(sel), ax, _labels([f"{frame}.axis.{'xyz'[i]}" for i in sel], relative_to),
                   {"kind": "rotation", "frame": frame, "axis": np.asarray(ax).tolist(), "relative_to": relative_to})
 
 
@@ -210,7 +222,9 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
       relative_to: optional frame whose axes are used.
 
     Returns:
-      A :class:`TaskFn` of dimension 1 (rad, in (-pi, pi]).
+      A :class:`TaskFn` of dimension 1 (rad, in (-pi, pi]), labelled
+      ``"angle(<a>-><b>)"`` (``"angle(<a>-><b>) in <relative_to>"`` with a
+      reference frame).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
@@ -239,7 +253,7 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
     params = {"a": pa.value if pa.value is not None else jnp.zeros(3, jnp.float32),
               "b": pb.value if pb.value is not None else jnp.zeros(3, jnp.float32)}
-    return TaskFn(fn, 1, params, (f"angle({pa.label}->{pb.label})",),
+    return TaskFn(fn, 1, params, _labels([f"angle({pa.label}->{pb.label})"], relative_to),
                   {"kind": "angle", "a": pa.label, "b": pb.label, "axes": [i, j], "relative_to": relative_to})
 
 

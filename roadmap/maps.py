@@ -116,7 +116,7 @@ def direction_angles(robot, frame: str, axis, relative_to: str) -> tasks.TaskFn:
         v = poses.frame_rot[ref].T @ (poses.frame_rot[f] @ ax)
         return jnp.stack([jnp.arctan2(v[1], v[0]), jnp.arcsin(jnp.clip(v[2], -1.0, 1.0))])
 
-    return tasks.task(fn, 2, labels=[f"{frame}.azimuth", f"{frame}.elevation"],
+    return tasks.task(fn, 2, labels=[f"{frame}.azimuth in {relative_to}", f"{frame}.elevation in {relative_to}"],
                       spec={"kind": "direction_angles", "frame": frame, "axis": np.asarray(axis, float).tolist(),
                             "relative_to": relative_to})
 

@@ -123,6 +123,12 @@ def test_dims_and_labels(parts, space):
     assert parts["pos_xz"].labels == ("tip.x", "tip.z")
     assert parts["motors"].labels == ("j2", "j0")
     assert space.labels[:3] == ("tip.x", "tip.y", "tip.z")
+    # a reference frame is named in the labels (a plot axis or a printout says which frame)
+    assert parts["pos_rel"].labels == ("tip.x in link1", "tip.y in link1", "tip.z in link1")
+    assert parts["rot_rel"].labels == ("tip.axis.x in link1", "tip.axis.z in link1")
+    assert parts["rot"].labels == ("tip.axis.x", "tip.axis.y", "tip.axis.z")
+    assert parts["angle_rel"].labels == ("angle(link1->tip) in link1",)
+    assert parts["angle_xz"].labels == ("angle(link1->tip)",)
     assert space.spec["kind"] == "concat" and len(space.spec["parts"]) == len(parts)
 
 
