@@ -55,7 +55,8 @@ class SolveResult(NamedTuple):
     Attributes:
       q: (n_motors,) the best posture, within the motor limits.
       cost: () its total cost, evaluated without noise.
-      terms: dict term name -> () weighted contribution at ``q``.
+      terms: dict term name -> () weighted contribution at ``q`` (weight x
+        raw value; they sum to ``cost``).
       feasible: () bool, every hard constraint satisfied at ``q``.
       n_evals: () evaluations used.
       best_eval: () evaluation count at which ``q`` was found.
@@ -63,6 +64,9 @@ class SolveResult(NamedTuple):
       history_evals: (H,) evaluations after each generation.
       n_nonfinite: () evaluations whose cost was NaN or infinite.
       stop_reason: () int code; :meth:`stop_reason_name` gives the name.
+      raw: dict term name -> () unweighted term value at ``q`` (in the term's
+        own units, e.g. m^2 for a position term; known also where the weight
+        is zero), as :attr:`CostValue.raw <ngik_jax.CostValue.raw>`.
     """
 
     q: np.ndarray
@@ -75,6 +79,7 @@ class SolveResult(NamedTuple):
     history_evals: np.ndarray
     n_nonfinite: np.ndarray
     stop_reason: np.ndarray
+    raw: dict  # last, so positional unpacking of the fields above is unchanged
 
     def stop_reason_name(self) -> str | list[str]:
         """Name(s) of the stop rule(s) that ended the run."""
@@ -257,6 +262,7 @@ def _to_numpy(res, value) -> SolveResult:
         feasible=g(value.feasible), n_evals=g(res.n_evals), best_eval=g(res.best_eval),
         history_cost=g(res.history_cost), history_evals=g(res.history_evals),
         n_nonfinite=g(res.n_nonfinite), stop_reason=g(res.stop_reason),
+        raw={k: g(v) for k, v in value.raw.items()},  # the jitted solve's final evaluation has them
     )
 
 

@@ -165,7 +165,7 @@ res = solver.solve(robot.home, seed=0)
 print(f"first solve (includes the compile): {time.perf_counter() - t0:.1f} s")
 print(f"cost {float(res.cost):.4f}, feasible {bool(res.feasible)}, {int(res.n_evals)} evaluations, "
       f"stopped by {res.stop_reason_name()}")
-print("palm error:", 1e3 * np.sqrt(float(res.terms['reach']) / 1e4), "mm")
+print("palm error:", 1e3 * np.sqrt(float(res.raw['reach'])), "mm")   # res.raw: unweighted (m^2); res.terms: weighted
 '''),
     code('''
 fig, ax = plt.subplots(figsize=(5, 3))
@@ -338,9 +338,9 @@ for label, extra in runs.items():
     params = {"reach": inside, **extra.get("params", {})}
     r = solver.solve(robot.home, seed=0, params=params, weights=extra.get("weights"))
     results[label] = r
-    raw = solver.evaluate(r.q[None]).raw          # unweighted values at the result (default problem)
+    raw = solver.evaluate(r.q[None]).raw   # default problem: its collision term is the plain count (no depth)
     print(f"{label:26s} feasible {bool(r.feasible)!s:5s} penetrating pairs {int(raw['collision'][0]):2d}  "
-          f"palm {1e3 * np.sqrt(float(r.terms['reach']) / 1e4):5.1f} mm from the target")
+          f"palm {1e3 * np.sqrt(float(r.raw['reach'])):5.1f} mm from the target")
 '''),
     code(f'''
 from roadmap import render

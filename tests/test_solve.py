@@ -68,6 +68,22 @@ def test_same_seed_same_result_other_seed_differs(toy_solver, reach, toy_targets
     assert not np.array_equal(a.q, c.q)
 
 
+def test_terms_are_weighted_and_raw_is_the_unweighted_value(toy, toy_solver, reach, toy_targets):
+    target = toy_targets[1]
+    res = toy_solver.solve(np.zeros(3), seed=3, params=reach_params(reach, target))
+    squared = float(np.sum((site_position(toy, res.q, "tip") - target) ** 2))  # the term itself, m^2
+    np.testing.assert_allclose(res.raw["reach"], squared, rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(res.terms["reach"], 100.0 * res.raw["reach"], rtol=1e-6)
+    # at weight 0 the weighted term is 0; the raw value is still the tip's squared distance
+    off = toy_solver.solve(np.zeros(3), seed=3, params=reach_params(reach, target), weights={"reach": 0.0})
+    assert float(off.terms["reach"]) == 0.0 and float(off.cost) == 0.0
+    far = float(np.sum((site_position(toy, off.q, "tip") - target) ** 2))
+    assert far > 1e-3 and np.isclose(off.raw["reach"], far, rtol=1e-4)
+    batch = toy_solver.solve_batch(np.zeros((2, 3)), seed=0)
+    assert set(batch.raw) == {"reach"} and batch.raw["reach"].shape == (2,)
+    np.testing.assert_allclose(batch.terms["reach"], 100.0 * batch.raw["reach"], rtol=1e-6)
+
+
 def test_batch_with_a_target_per_problem_reaches_each(toy, toy_solver, reach, toy_targets):
     problems = toy_solver.stack([toy_solver.problem(params=reach_params(reach, t)) for t in toy_targets])
     res = toy_solver.solve_batch(np.zeros((3, 3)), seed=1, problems=problems)
