@@ -105,10 +105,11 @@ def plot_map(
 
     With ``path`` the figure is written as a PNG and the path returned (what
     scripts and the ``trm`` command use); without it nothing is written and
-    the :class:`matplotlib.figure.Figure` is returned, to show in a notebook
-    (``display(fig)``, or the figure as a cell's last value) or to edit. With
-    ``ax`` the map is drawn into those axes (e.g. one panel of
-    ``plt.subplots``) and its colour bar added to their figure.
+    the :class:`matplotlib.figure.Figure` is returned, to edit, save or show
+    (in Jupyter, ``display(fig)`` once IPython's matplotlib support is on,
+    e.g. after ``%matplotlib inline``). With ``ax`` the map is drawn into
+    those axes (e.g. one panel of ``plt.subplots``, shown by ``plt.show()``)
+    and its colour bar added to their figure.
 
     Args:
       roadmap: the roadmap.
