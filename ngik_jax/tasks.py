@@ -6,8 +6,8 @@ with postures. Several concatenate into one task space with :func:`concat`.
 Like cost terms, each is a pure function ``fn(poses, q, world, params)``;
 calling a :class:`TaskFn` gives its (dim,) float32 vector.
 
-The examples use a two-link planar arm built from a few lines of MJCF, bent
-at the elbow; ``tests/test_doctests.py`` runs them. The ``+ 0.0`` only turns a
+The examples use the shipped two-link planar arm
+(:func:`ngik_jax.robots.two_link_arm`), bent at the elbow; ``tests/test_doctests.py`` runs them. The ``+ 0.0`` only turns a
 printed ``-0.0`` into ``0.0``.
 """
 
@@ -98,6 +98,11 @@ def _ref(robot, relative_to):
     return None if relative_to is None else robot.frame(relative_to)
 
 
+def _labels(names, relative_to: str | None) -> tuple[str, ...]:
+    """Coordinate labels, naming the reference frame when there is one (``"tip.x in upper"``)."""
+    return tuple(names if relative_to is None else (f"{n} in {relative_to}" for n in names))
+
+
 def _select(mask) -> np.ndarray:
     return np.nonzero(np.asarray(fr.mask3(mask)))[0]
 
@@ -112,18 +117,21 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
       relative_to: express the position relative to this frame (origin and axes).
 
     Returns:
-      A :class:`TaskFn` of dimension ``sum(mask)`` (m).
+      A :class:`TaskFn` of dimension ``sum(mask)`` (m), its labels
+      ``"<frame>.x"``... (``"<frame>.x in <relative_to>"`` with a reference
+      frame).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> xy = nj.tasks.position(arm, "tip", mask=(1, 1, 0))
       >>> np.asarray(xy(poses, q, None), float).round(3).tolist(), xy.labels
       ([0.3, 0.3], ('tip.x', 'tip.y'))
+      >>> in_fore = nj.tasks.position(arm, "tip", relative_to="fore")   # the forearm's origin and axes
+      >>> (np.asarray(in_fore(poses, q, None), float).round(3) + 0.0).tolist(), in_fore.labels
+      ([0.3, 0.0, 0.0], ('tip.x in fore', 'tip.y in fore', 'tip.z in fore'))
     """
     f, ref, sel = robot.frame(frame), _ref(robot, relative_to), _select(mask)
 
@@ -131,7 +139,7 @@ def position(robot, frame: str, *, mask: Any = (1, 1, 1), relative_to: str | Non
         v = poses.frame_pos[f] - (0.0 if ref is None else poses.frame_pos[ref])
         return _relative(poses, ref, v)[sel]
 
-    return TaskFn(fn, len(sel), None, tuple(f"{frame}.{'xyz'[i]}" for i in sel),
+    return TaskFn(fn, len(sel), None, _labels([f"{frame}.{'xyz'[i]}" for i in sel], relative_to),
                   {"kind": "position", "frame": frame, "mask": np.asarray(mask, float).tolist(), "relative_to": relative_to})
 
 
@@ -146,13 +154,13 @@ def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1),
       relative_to: express it in this frame's axes; None: world axes.
 
     Returns:
-      A :class:`TaskFn` of dimension ``sum(mask)`` (unitless, in [-1, 1]).
+      A :class:`TaskFn` of dimension ``sum(mask)`` (unitless, in [-1, 1]), its
+      labels ``"<frame>.axis.x"``... (``"<frame>.axis.x in <relative_to>"``
+      with a reference frame).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> pointing = nj.tasks.rotation(arm, "tip", axis=(1, 0, 0))
@@ -165,7 +173,7 @@ def rotation(robot, frame: str, *, axis: Any = (0, 0, 1), mask: Any = (1, 1, 1),
     def fn(poses, q, world, p):
         return _relative(poses, ref, poses.frame_rot[f] @ p)[sel]
 
-    return TaskFn(fn, len(sel), ax, tuple(f"{frame}.axis.{'xyz'[i]}" for i in sel),
+    return TaskFn(fn, len(sel), ax, _labels([f"{frame}.axis.{'xyz'[i]}" for i in sel], relative_to),
                   {"kind": "rotation", "frame": frame, "axis": np.asarray(ax).tolist(), "relative_to": relative_to})
 
 
@@ -185,9 +193,7 @@ def distance(robot, a: str, b: Any) -> TaskFn:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> reach = nj.tasks.distance(arm, "tip", (0.0, 0.0, 0.0))
@@ -216,13 +222,13 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
       relative_to: optional frame whose axes are used.
 
     Returns:
-      A :class:`TaskFn` of dimension 1 (rad, in (-pi, pi]).
+      A :class:`TaskFn` of dimension 1 (rad, in (-pi, pi]), labelled
+      ``"angle(<a>-><b>)"`` (``"angle(<a>-><b>) in <relative_to>"`` with a
+      reference frame).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> bearing = nj.tasks.angle(arm, (0.0, 0.0, 0.0), "tip", axes=(0, 1))
@@ -247,7 +253,7 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
     params = {"a": pa.value if pa.value is not None else jnp.zeros(3, jnp.float32),
               "b": pb.value if pb.value is not None else jnp.zeros(3, jnp.float32)}
-    return TaskFn(fn, 1, params, (f"angle({pa.label}->{pb.label})",),
+    return TaskFn(fn, 1, params, _labels([f"angle({pa.label}->{pb.label})"], relative_to),
                   {"kind": "angle", "a": pa.label, "b": pb.label, "axes": [i, j], "relative_to": relative_to})
 
 
@@ -263,14 +269,12 @@ def motor(robot, names: Sequence[str] | str) -> TaskFn:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
-      >>> elbow = nj.tasks.motor(arm, "j1")
+      >>> elbow = nj.tasks.motor(arm, "elbow")
       >>> np.asarray(elbow(poses, q, None), float).round(3).tolist(), elbow.labels
-      ([1.571], ('j1',))
+      ([1.571], ('elbow',))
     """
     names = [names] if isinstance(names, str) else names
     if not isinstance(names, list | tuple) or not all(isinstance(n, str) for n in names):
@@ -298,14 +302,12 @@ def concat(*tasks: TaskFn) -> TaskFn:
 
     Example:
       >>> import numpy as np, ngik_jax as nj
-      >>> arm = nj.load_robot('<mujoco><worldbody><body><joint name="j0" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<body pos=".3 0 0"><joint name="j1" axis="0 0 1"/><geom size=".02"/>'
-      ...                     '<site name="tip" pos=".3 0 0"/></body></body></worldbody></mujoco>')
+      >>> arm = nj.robots.two_link_arm()
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
-      >>> both = nj.tasks.concat(nj.tasks.position(arm, "tip", mask=(1, 1, 0)), nj.tasks.motor(arm, "j1"))
+      >>> both = nj.tasks.concat(nj.tasks.position(arm, "tip", mask=(1, 1, 0)), nj.tasks.motor(arm, "elbow"))
       >>> both.dim, both.labels
-      (3, ('tip.x', 'tip.y', 'j1'))
+      (3, ('tip.x', 'tip.y', 'elbow'))
       >>> np.asarray(both(poses, q, None), float).round(3).tolist()
       [0.3, 0.3, 1.571]
     """
