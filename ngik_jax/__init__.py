@@ -9,7 +9,11 @@ import contextlib as _contextlib
 import io as _io
 
 from ngik_jax._cache import enable_compilation_cache
+from ngik_jax._cpu_pool import size_for_forced_devices as _size_cpu_pool
 
+# before any JAX backend starts: forced CPU devices need a larger XLA thread
+# pool (jaxlib 0.10's batched LAPACK kernels deadlock otherwise, see _cpu_pool)
+_size_cpu_pool()
 enable_compilation_cache()
 
 # MJX prints a notice to stdout when its optional Warp backend is missing; the
