@@ -34,6 +34,9 @@ SCRIPT = textwrap.dedent(
     from roadmap.grower import Grower, GrowSettings, MapSpec
 
     assert len(jax.devices()) == 4, jax.devices()
+    # threads of XLA's CPU intra-op pool (Linux names them tf_XLAEigen)
+    pool = sum(open(os.path.join("/proc/self/task", t, "comm")).read().strip() == "tf_XLAEigen"
+               for t in os.listdir("/proc/self/task"))
     toy = nj.load_robot(TOY_XML)
     world = nj.move(toy, nj.default_world(toy), "ball", pos=(0.55, 0.1, 0.5))
     h = nj.compose(home=costs.home_posture(toy, weight=0.01), collision=costs.collision(toy),
@@ -43,7 +46,7 @@ SCRIPT = textwrap.dedent(
     # 6 problems per round: padded to 8 on four devices
     st = GrowSettings(problems_per_round=6, popsize=16, max_evals=480, patience_evals=240, sigma0=0.3,
                       max_rounds=4, connect_k=4)
-    out = {{}}
+    out = {{"pjrt_nproc": os.environ.get("PJRT_NPROC"), "pool": pool}}
     four, one = Grower(spec, st, devices=4), Grower(spec, st, devices=1)
     out["devices"] = [four.solver.placement.n_devices, one.solver.placement.n_devices]
     maps = {{}}
@@ -71,6 +74,8 @@ SCRIPT = textwrap.dedent(
 def four_devices(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sharding")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    for var in ("PJRT_NPROC", "NPROC"):  # let ngik_jax size the CPU thread pool
+        env.pop(var, None)
     code = SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"), tmp=str(tmp))
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
@@ -91,6 +96,27 @@ def test_checkpoint_from_four_devices_resumes_on_one(four_devices):
 
 def test_evaluate_is_split_without_changing_results(four_devices):
     assert four_devices["same_eval"]
+
+
+def test_forced_devices_get_a_thread_pool_with_a_free_thread(four_devices):
+    # jaxlib 0.10's batched LAPACK kernels block a pool thread each; with one per
+    # device running, a pool of <= 4 threads can deadlock (see ngik_jax/_cpu_pool.py)
+    assert four_devices["pool"] > 4
+    assert four_devices["pjrt_nproc"] == ("5" if len(os.sched_getaffinity(0)) <= 4 else None)
+
+
+def test_cpu_pool_is_only_resized_for_forced_devices():
+    from ngik_jax._cpu_pool import forced_host_devices, size_for_forced_devices
+
+    flags = "--xla_cpu_foo=1 --xla_force_host_platform_device_count=2"
+    assert forced_host_devices({"XLA_FLAGS": flags}) == 2
+    assert forced_host_devices({"JAX_NUM_CPU_DEVICES": "3"}) == 3
+    env = {"XLA_FLAGS": flags}
+    assert size_for_forced_devices(env, cores=2) == 3 and env["PJRT_NPROC"] == "3"
+    for env, cores in (({}, 2), ({"XLA_FLAGS": flags}, 8), ({"XLA_FLAGS": flags, "NPROC": "2"}, 2),
+                       ({"XLA_FLAGS": flags, "PJRT_NPROC": "7"}, 2)):
+        before = dict(env)
+        assert size_for_forced_devices(env, cores=cores) is None and env == before
 
 
 def test_placement_pads_and_drops_the_padding():
