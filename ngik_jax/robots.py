@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import models
 from models.icub import constants as icub_constants
+from ngik_jax.costs import Term, joint_inequalities
 from ngik_jax.errors import unknown_name
 from ngik_jax.robot import Robot, load_robot
 
-__all__ = ["ICUB_SCENES", "TWO_LINK_ARM", "icub", "two_link_arm"]
+__all__ = ["ICUB_SCENES", "TWO_LINK_ARM", "icub", "icub_shoulder_cables", "two_link_arm"]
 
 ICUB_SCENES = tuple(icub_constants.SCENES)
 
@@ -41,6 +42,29 @@ def icub(scene: str = "table", *, contacts: str = "auto") -> Robot:
         name=f"{icub_constants.MODEL_NAME}/{scene}",
         contacts=contacts,
     )
+
+
+def icub_shoulder_cables(robot: Robot, *, weight: float = 100.0) -> Term:
+    """The iCub shoulders' cable-length constraints: a hard cost term.
+
+    The shoulder's three motors are coupled by its tendons: besides the box
+    limits, ``1.71 (pitch - roll) >= -347 deg``, ``-366.57 deg <= 1.71 (pitch -
+    roll - yaw) <= 112.42 deg`` and ``-66.6 deg <= roll + yaw <= 213.3 deg`` on
+    each arm (iKin's ``iCubShoulderConstr``). The rows cut corners of the box
+    (e.g. roll 160 deg with yaw 80 deg), never the home posture. Add the term
+    to a cost for postures the real robot can take::
+
+        cost = nj.compose(reach=..., cables=nj.robots.icub_shoulder_cables(robot))
+
+    Args:
+      robot: an iCub from :func:`icub`.
+      weight: the term's weight (the value is the summed violation in rad).
+
+    Returns:
+      A hard :class:`~ngik_jax.Term` (see :func:`ngik_jax.costs.joint_inequalities`).
+    """
+    motors, A, lower, upper = icub_constants.shoulder_cables()
+    return joint_inequalities(robot, motors, A, lower, upper, weight=weight, hard=True)
 
 
 def two_link_arm(*, contacts: str = "auto") -> Robot:

@@ -478,3 +478,58 @@ def test_collision_needs_declared_pairs():
     arm = nj.load_robot("<mujoco><worldbody><body><joint name='a'/><geom size='.1'/></body></worldbody></mujoco>")
     with pytest.raises(nj.InvalidParameterError, match="no contact pairs"):
         costs.collision(arm)
+
+
+# ------------------------------------------------------- joint inequalities
+
+
+def test_joint_inequalities_value_bounds_and_spec(toy):
+    names = toy.motor_names[:2]
+    t = costs.joint_inequalities(toy, names, [[1.0, 1.0], [1.0, -1.0]], lower=[-np.inf, -0.5], upper=[1.0, np.inf])
+    f = jax.jit(jax.vmap(lambda q: t.fn(None, q, None, t.params)))
+    Q = np.zeros((4, toy.n_motors), np.float32)
+    Q[1, :2] = (0.8, 0.5)  # row 0 over by 0.3
+    Q[2, :2] = (0.0, 0.9)  # row 1 under by 0.4
+    Q[3, :2] = (1.0, 1.0)  # row 0 over by 1.0, row 1 holds
+    np.testing.assert_allclose(f(Q), [0.0, 0.3, 0.4, 1.0], rtol=1e-6, atol=1e-7)
+    assert t.hard and not t.needs_contacts
+    assert t.spec["lower"] == [None, -0.5] and t.spec["upper"] == [1.0, None]
+    json.dumps(t.spec)  # stored with roadmaps
+    assert not costs.joint_inequalities(toy, names, [[1.0, 0.0]], upper=[0.0], hard=False).hard
+
+
+def test_joint_inequalities_rejects_bad_input(toy):
+    names = toy.motor_names[:2]
+    with pytest.raises(nj.UnknownNameError, match="nope"):
+        costs.joint_inequalities(toy, ["nope"], [[1.0]], upper=[0.0])
+    with pytest.raises(nj.ShapeError, match=r"\(rows, 2\)"):
+        costs.joint_inequalities(toy, names, [[1.0, 2.0, 3.0]], upper=[0.0])
+    with pytest.raises(nj.ShapeError, match="one per row"):
+        costs.joint_inequalities(toy, names, [[1.0, 2.0]], upper=[0.0, 1.0])
+    with pytest.raises(nj.InvalidParameterError, match="lower must be <= upper"):
+        costs.joint_inequalities(toy, names, [[1.0, 2.0]], lower=[1.0], upper=[0.0])
+    with pytest.raises(nj.InvalidParameterError, match="NaN"):
+        costs.joint_inequalities(toy, names, [[1.0, 2.0]], upper=[np.nan])
+    with pytest.raises(nj.InvalidParameterError, match="finite"):
+        costs.joint_inequalities(toy, names, [[np.inf, 2.0]], upper=[0.0])
+    with pytest.raises(nj.InvalidParameterError, match="repeat"):
+        costs.joint_inequalities(toy, [names[0], names[0]], [[1.0, 2.0]], upper=[0.0])
+    with pytest.raises(nj.InvalidParameterError, match="list of motor names"):
+        costs.joint_inequalities(toy, names[0], [[1.0]], upper=[0.0])
+
+
+def test_solver_keeps_a_hard_joint_inequality():
+    # The arm's tip reaches (0.3, 0.3) at (shoulder, elbow) = (0, pi/2) and at
+    # (pi/2, -pi/2). Started next to the second, the solver goes there; with
+    # shoulder - elbow <= 1 as a hard term it must take the first instead.
+    arm = nj.robots.two_link_arm()
+    reach = costs.position(arm, "tip", (0.3, 0.3, 0.0), weight=100.0)
+    cost = nj.compose(reach=reach, coupled=costs.joint_inequalities(arm, ["shoulder", "elbow"], [[1.0, -1.0]],
+                                                                     upper=[1.0], weight=100.0))
+    kw = dict(popsize=16, max_evals=3200, patience_evals=None)
+    start = np.array([1.5, -1.5])
+    free = nj.Solver(arm, nj.compose(reach=reach), **kw).solve(start, seed=0)
+    held = nj.Solver(arm, cost, **kw).solve(start, seed=0)
+    np.testing.assert_allclose(free.q, [np.pi / 2, -np.pi / 2], atol=0.02)
+    np.testing.assert_allclose(held.q, [0.0, np.pi / 2], atol=0.02)
+    assert bool(held.feasible) and float(held.raw["coupled"]) == 0.0 and float(held.raw["reach"]) < 1e-6

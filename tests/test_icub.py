@@ -111,6 +111,21 @@ def test_motors_limits_and_home_equal_the_constants(robots):
     assert len({r.model_hash for r in robots.values()}) == len(robots)
 
 
+def test_shoulder_cables_hold_at_home_and_cut_the_box_corners(table):
+    t = nj.robots.icub_shoulder_cables(table)
+    f = jax.jit(jax.vmap(lambda q: t.fn(None, q, None, t.params)))
+    deg = np.radians
+    home = table.home.astype(np.float32)
+    corner = home.copy()  # left arm rolled out and yawed to their limits
+    corner[table.motor("l_shoulder_roll")], corner[table.motor("l_shoulder_yaw")] = deg(160.0), deg(80.0)
+    # row 3: roll + yaw = 240 > 213.3 deg; row 2: 1.71 (pitch - roll - yaw) = 1.71 (-35 - 240) < -366.57 deg
+    expected = deg(240.0 - 213.3) + deg(-366.57 - 1.71 * (-35.0 - 240.0))
+    right = home.copy()  # the same on the right arm: the rows are the same for both
+    right[table.motor("r_shoulder_roll")], right[table.motor("r_shoulder_yaw")] = deg(160.0), deg(80.0)
+    np.testing.assert_allclose(f(np.stack([home, corner, right])), [0.0, expected, expected], rtol=1e-5)
+    assert t.hard and t.spec["motors"] == [f"{s}_shoulder_{j}" for s in "lr" for j in ("pitch", "roll", "yaw")]
+
+
 def test_home_and_zero_have_no_penetrating_pair_in_any_scene(robots):
     for scene, r in robots.items():
         world = nj.default_world(r)

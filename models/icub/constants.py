@@ -53,6 +53,7 @@ __all__ = [
     "VELOCITY_LIMITS",
     "coupling",
     "joint_limits",
+    "shoulder_cables",
 ]
 
 MODEL_NAME = "icub_upper_body"
@@ -150,6 +151,16 @@ _LIMITS_DEG = {
     "eyes_version": (-45.0, 45.0),
     "eyes_vergence": (0.0, 45.0),
 }
+
+# The shoulder's cable (tendon) length constraints, which a box of joint
+# limits cannot express: lower <= A @ (shoulder pitch, roll, yaw) <= upper,
+# degrees, the same for both arms. From iKin's iCubShoulderConstr (robotology
+# icub-main, src/libraries/iKin/src/iKinIpOpt.cpp), the "cables length" rows;
+# its further rows (keeping the arm off the torso, limiting abduction) guard
+# against self-collision, which this model checks with its contact pairs.
+_SHOULDER_CABLES_A = ((1.71, -1.71, 0.0), (1.71, -1.71, -1.71), (0.0, 1.0, 1.0))
+_SHOULDER_CABLES_LOWER_DEG = (-347.0, -366.57, -66.6)
+_SHOULDER_CABLES_UPPER_DEG = (np.inf, 112.42, 213.3)
 
 # Home posture in degrees: arms a bit forward with the elbows bent, forearms
 # pointing forward over the table, palms facing each other, hands open and
@@ -356,3 +367,20 @@ MOCAP_BODIES: dict[str, tuple[str, ...]] = {
 }
 """Scene name -> its world objects: mocap bodies, movable at run time through
 ``data.mocap_pos`` / ``data.mocap_quat`` with no recompilation."""
+
+
+def shoulder_cables() -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """The shoulders' cable-length constraints as linear inequalities on the motors.
+
+    Returns:
+      ``(motors, A, lower, upper)``: the six shoulder motors (left pitch, roll,
+      yaw, then right), a block-diagonal (6, 6) ``A`` and (6,) bounds in
+      radians (``inf`` where a row has none), so that a posture respects the
+      cables where ``lower <= A @ q[motors] <= upper``.
+    """
+    block = np.asarray(_SHOULDER_CABLES_A)
+    motors = tuple(f"{s}_shoulder_{j}" for s in _SIDES for j in ("pitch", "roll", "yaw"))
+    A = np.kron(np.eye(len(_SIDES)), block)
+    lower = np.radians(np.tile(_SHOULDER_CABLES_LOWER_DEG, len(_SIDES)))
+    upper = np.radians(np.tile(_SHOULDER_CABLES_UPPER_DEG, len(_SIDES)))
+    return motors, A, lower, upper
