@@ -23,20 +23,18 @@ from ngik_jax.sharding import BatchPlacement, batch_mesh, resolve_devices
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SCRIPT = textwrap.dedent(
+# The toy map both scripts grow (the same spec, settings and seed).
+MAP = textwrap.dedent(
     """
-    import json, os, sys
-    sys.path[:0] = [{root!r}, {tests!r}]
-    import jax, numpy as np
+    import hashlib
     import ngik_jax as nj
     from ngik_jax import costs, tasks
     from conftest import TOY_XML
     from roadmap.grower import Grower, GrowSettings, MapSpec
 
-    assert len(jax.devices()) == 4, jax.devices()
-    # threads of XLA's CPU intra-op pool (Linux names them tf_XLAEigen)
-    pool = sum(open(os.path.join("/proc/self/task", t, "comm")).read().strip() == "tf_XLAEigen"
-               for t in os.listdir("/proc/self/task"))
+    def digest(rm):
+        return hashlib.sha256(rm.postures().tobytes() + rm.edges().tobytes()).hexdigest()
+
     toy = nj.load_robot(TOY_XML)
     world = nj.move(toy, nj.default_world(toy), "ball", pos=(0.55, 0.1, 0.5))
     h = nj.compose(home=costs.home_posture(toy, weight=0.01), collision=costs.collision(toy),
@@ -46,6 +44,19 @@ SCRIPT = textwrap.dedent(
     # 6 problems per round: padded to 8 on four devices
     st = GrowSettings(problems_per_round=6, popsize=16, max_evals=480, patience_evals=240, sigma0=0.3,
                       max_rounds=4, connect_k=4)
+    """
+)
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    sys.path[:0] = [{root!r}, {tests!r}]
+    import jax, numpy as np
+    {map}
+    assert len(jax.devices()) == 4, jax.devices()
+    # threads of XLA's CPU intra-op pool (Linux names them tf_XLAEigen)
+    pool = sum(open(os.path.join("/proc/self/task", t, "comm")).read().strip() == "tf_XLAEigen"
+               for t in os.listdir("/proc/self/task"))
     out = {{"pjrt_nproc": os.environ.get("PJRT_NPROC"), "pool": pool}}
     four, one = Grower(spec, st, devices=4), Grower(spec, st, devices=1)
     out["devices"] = [four.solver.placement.n_devices, one.solver.placement.n_devices]
@@ -57,6 +68,7 @@ SCRIPT = textwrap.dedent(
     out["nodes"] = [len(a), len(b)]
     out["same_postures"] = bool(np.array_equal(a.postures(), b.postures()))
     out["same_edges"] = bool(np.array_equal(a.edges(), b.edges()))
+    out["digest"] = digest(b)
     # a checkpoint written on four devices resumes on one: the same map again
     ck = os.path.join({tmp!r}, "ck.npz")
     four.with_stops(max_rounds=2).grow(seed=1, checkpoint=ck)
@@ -70,17 +82,73 @@ SCRIPT = textwrap.dedent(
 )
 
 
+# Two processes on this host joined by jax.distributed (CPU collectives over
+# gloo), one CPU device each: the several-host code path, run locally.
+PROCESS_SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    sys.path[:0] = [{root!r}, {tests!r}]
+    pid = int(sys.argv[1])
+    import jax
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator_address="localhost:{port}", num_processes=2, process_id=pid)
+    import numpy as np
+    {map}
+    g = Grower(spec, st)  # devices="auto": both processes' devices
+    ck = os.path.join({tmp!r}, f"ck{{pid}}.npz")
+    rm, stats = g.grow(seed=1, checkpoint=ck)
+    out = {{"pid": pid, "processes": jax.process_count(), "devices": g.solver.placement.n_devices,
+            "digest": digest(rm), "nodes": len(rm), "wrote_checkpoint": os.path.exists(ck)}}
+    print("RESULT" + json.dumps(out), flush=True)
+    """
+)
+
+
+def _result(stdout: str) -> dict:
+    line = [x for x in stdout.splitlines() if x.startswith("RESULT")][-1]
+    return json.loads(line[len("RESULT"):])
+
+
 @pytest.fixture(scope="module")
 def four_devices(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sharding")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     for var in ("PJRT_NPROC", "NPROC"):  # let ngik_jax size the CPU thread pool
         env.pop(var, None)
-    code = SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"), tmp=str(tmp))
+    code = SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"), tmp=str(tmp), map=MAP)
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
-    line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT")][-1]
-    return json.loads(line[len("RESULT"):])
+    return _result(proc.stdout)
+
+
+def test_two_processes_grow_the_one_device_map_and_only_process_0_writes(four_devices, tmp_path):
+    import socket
+
+    with socket.socket() as sock:  # a free port for the coordinator
+        sock.bind(("localhost", 0))
+        port = sock.getsockname()[1]
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    for var in ("XLA_FLAGS", "JAX_NUM_CPU_DEVICES"):
+        env.pop(var, None)
+    code = PROCESS_SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"), tmp=str(tmp_path), port=port,
+                                 map=MAP)
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(i)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for i in range(2)]
+    outs = []
+    for p in procs:
+        try:
+            stdout, stderr = p.communicate(timeout=600)
+        finally:
+            for q in procs:
+                if q.poll() is None and p.returncode is None:
+                    q.kill()
+        assert p.returncode == 0, stderr[-4000:]
+        outs.append(_result(stdout))
+    for i, r in enumerate(outs):
+        assert r["pid"] == i and r["processes"] == 2 and r["devices"] == 2
+        # the same map as one device in one process, seen by both processes
+        assert r["digest"] == four_devices["digest"] and r["nodes"] == four_devices["nodes"][1]
+    assert [r["wrote_checkpoint"] for r in outs] == [True, False]
 
 
 def test_grower_gives_the_same_map_on_one_and_four_devices(four_devices):
