@@ -12,8 +12,9 @@ For k = 1, 2, 4, ... up to the devices JAX sees (``--devices`` to choose):
   build with the same shapes, so the figure is the steady-state build time
   (rounds + connection), compile excluded.
 
-Scaling efficiency is ``T(1) / (k T(k))`` for the build and
-``rate(k) / (k rate(1))`` for throughput. Prints a Markdown table and writes
+Scaling efficiency is ``k0 T(k0) / (k T(k))`` for the build and
+``k0 rate(k) / (k rate(k0))`` for throughput, ``k0`` the first count measured
+(1, or the number of processes with ``--distributed``). Prints a Markdown table and writes
 ``benchmarks/results/scaling_<platform>.{json,md,png}``.
 
     python benchmarks/scaling.py                                # all devices, GPU sizes
@@ -21,8 +22,16 @@ Scaling efficiency is ``T(1) / (k T(k))`` for the build and
         python benchmarks/scaling.py --batch 2000 --nodes 20 --problems 8 --popsize 16 --max-evals 320
         # checks the script on a CPU (four "devices" sharing its cores: no speed-up expected)
 
-On several hosts, start the same command in every process after
-``jax.distributed.initialize()`` (see the README, "Several GPUs and hosts").
+On several hosts, start the same command with ``--distributed`` in every
+process (one per host): it calls ``jax.distributed.initialize()`` first, which
+finds its peers under SLURM or Open MPI; elsewhere pass ``--coordinator
+host0:PORT --num-processes N --process-id i``. Process 0 prints and writes the
+results (see the README, "Several GPUs and hosts"). Two processes on one CPU
+machine check the path (CPU collectives go over gloo)::
+
+    for i in 0 1; do JAX_PLATFORMS=cpu python benchmarks/scaling.py --distributed \
+        --coordinator localhost:12355 --num-processes 2 --process-id $i --devices 2 \
+        --batch 2000 --nodes 20 --problems 8 --popsize 16 --max-evals 320 & done; wait
 """
 
 from __future__ import annotations
@@ -90,14 +99,14 @@ def plot(out: dict, file: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
     ks = [r["devices"] for r in out["throughput"]]
     axes[0].plot(ks, [r["postures_per_s"] for r in out["throughput"]], "o-", label="measured")
-    axes[0].plot(ks, [out["throughput"][0]["postures_per_s"] * k for k in ks], "k:", lw=0.8, label="linear")
+    axes[0].plot(ks, [out["throughput"][0]["postures_per_s"] * k / ks[0] for k in ks], "k:", lw=0.8, label="linear")
     axes[0].set_xlabel("devices")
     axes[0].set_ylabel("full-cost postures / s")
     axes[0].set_title(f"throughput, batch {out['settings']['batch']}", fontsize=9)
     if out["build"]:
         kb = [r["devices"] for r in out["build"]]
         axes[1].plot(kb, [r["wall_s"] for r in out["build"]], "o-", label="measured")
-        axes[1].plot(kb, [out["build"][0]["wall_s"] / k for k in kb], "k:", lw=0.8, label="linear")
+        axes[1].plot(kb, [out["build"][0]["wall_s"] * kb[0] / k for k in kb], "k:", lw=0.8, label="linear")
         axes[1].set_title(f"3-D reach map, {out['build'][-1]['nodes']} nodes", fontsize=9)
     axes[1].set_xlabel("devices")
     axes[1].set_ylabel("build wall time (s)")
@@ -110,6 +119,17 @@ def plot(out: dict, file: Path) -> None:
     fig.tight_layout()
     fig.savefig(file, dpi=130)
     plt.close(fig)
+
+
+def initialize(args) -> None:
+    """``jax.distributed.initialize`` from the command line (before any other JAX call)."""
+    import os
+
+    if os.environ.get("JAX_PLATFORMS", "").split(",")[0] == "cpu":
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU processes talk over gloo
+    manual = {"coordinator_address": args.coordinator, "num_processes": args.num_processes,
+              "process_id": args.process_id}
+    jax.distributed.initialize(**{k: v for k, v in manual.items() if v is not None})
 
 
 def main(argv=None) -> dict:
@@ -128,18 +148,28 @@ def main(argv=None) -> dict:
     ap.add_argument("--time-budget", type=float, default=None, help="seconds per build")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
+    ap.add_argument("--distributed", action="store_true",
+                    help="call jax.distributed.initialize() first: one process per host (SLURM / Open MPI detected)")
+    ap.add_argument("--coordinator", help="with --distributed: host:port of process 0, where no cluster manager says")
+    ap.add_argument("--num-processes", type=int, help="with --distributed and --coordinator")
+    ap.add_argument("--process-id", type=int, help="with --distributed and --coordinator")
     args = ap.parse_args(argv)
+    if args.distributed:
+        initialize(args)
+    elif args.coordinator or args.num_processes is not None or args.process_id is not None:
+        ap.error("--coordinator, --num-processes and --process-id go with --distributed")
     n_all = len(jax.devices())
+    n_proc = jax.process_count()  # several processes: counts are multiples of theirs (a share each)
     counts = ([int(x) for x in args.devices.split(",")] if args.devices
-              else [k for k in (1, 2, 4, 8, 16, 32, 64) if k <= n_all])
+              else [n_proc * k for k in (1, 2, 4, 8, 16, 32, 64) if n_proc * k <= n_all])
     robot = nj.robots.icub("table")
     cost = full_cost(robot)
     thr = [throughput(robot, cost, k, args.batch, args.repeats) for k in counts]
     bld = [build(k, args) for k in counts] if args.nodes > 0 else []
     for r in thr:
-        r["efficiency"] = r["postures_per_s"] / (r["devices"] * thr[0]["postures_per_s"])
+        r["efficiency"] = r["postures_per_s"] * thr[0]["devices"] / (r["devices"] * thr[0]["postures_per_s"])
     for r in bld:
-        r["efficiency"] = bld[0]["wall_s"] / (r["devices"] * r["wall_s"])
+        r["efficiency"] = bld[0]["wall_s"] * bld[0]["devices"] / (r["devices"] * r["wall_s"])
     dev = jax.devices()[0]
     out = dict(device=f"{n_all} x {dev.device_kind}", platform=dev.platform, host=platform.node(),
                processes=jax.process_count(), settings={k: v for k, v in vars(args).items() if k != "out"},

@@ -52,15 +52,20 @@ def resolve_devices(devices: Any = "auto") -> list:
     Args:
       devices: ``"auto"`` or None: every device of the default backend
         (``jax.devices()``: all hosts' after :func:`jax.distributed.initialize`);
-        an int ``k``: the first ``k`` of them; a sequence of
-        :class:`jax.Device`; or a one-axis :class:`jax.sharding.Mesh`.
+        an int ``k``: the first ``k`` of them (with several processes, the
+        first ``k / processes`` of each, ``k`` a multiple of the process
+        count); a sequence of :class:`jax.Device`; or a one-axis
+        :class:`jax.sharding.Mesh`. With several processes every process
+        must own some of the devices: it runs the same program.
 
     Returns:
       The list of devices.
 
     Raises:
-      InvalidParameterError: an unknown spelling, a count out of range, an
-        empty list, non-devices, or a mesh with more than one axis.
+      InvalidParameterError: an unknown spelling, a count out of range (or,
+        with several processes, not a multiple of their number), an empty
+        list, non-devices, a mesh with more than one axis, or devices that
+        leave a process out.
     """
     if devices is None or (isinstance(devices, str) and devices == "auto"):
         return list(jax.devices())
@@ -69,12 +74,14 @@ def resolve_devices(devices: Any = "auto") -> list:
     if isinstance(devices, Mesh):
         if devices.devices.ndim != 1:
             raise InvalidParameterError(f"a batch mesh has one axis, got axes {devices.axis_names}")
-        return list(devices.devices.ravel())
+        out = list(devices.devices.ravel())
+        _check_every_process(out, jax.process_count())
+        return out
     if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
         avail = jax.devices()
         if not 1 <= int(devices) <= len(avail):
             raise InvalidParameterError(f"devices={int(devices)}: this process sees {len(avail)} device(s)")
-        return list(avail[: int(devices)])
+        return _first_of_each_process(avail, int(devices), jax.process_count())
     try:
         out = list(devices)
     except TypeError:
@@ -86,7 +93,40 @@ def resolve_devices(devices: Any = "auto") -> list:
         raise InvalidParameterError("devices must be jax.Device objects (see jax.devices())")
     if len({id(d) for d in out}) != len(out):
         raise InvalidParameterError("devices lists a device twice")
+    _check_every_process(out, jax.process_count())
     return out
+
+
+def _first_of_each_process(avail: list, k: int, n_proc: int) -> list:
+    """``k`` devices: all from this process alone, or ``k / n_proc`` from each of ``n_proc`` processes.
+
+    With several processes (:func:`jax.distributed.initialize`) every process
+    runs the same program and must own part of its mesh, so a count is split
+    evenly over the processes (the first devices of each).
+    """
+    if n_proc == 1:
+        return list(avail[:k])
+    if k % n_proc:
+        raise InvalidParameterError(f"devices={k}: with {n_proc} processes a device count must be a multiple of "
+                                    f"{n_proc} (every process takes an equal share of the batch)")
+    by_process: dict[int, list] = {}
+    for d in avail:
+        by_process.setdefault(d.process_index, []).append(d)
+    share = k // n_proc
+    if any(len(ds) < share for ds in by_process.values()) or len(by_process) != n_proc:
+        raise InvalidParameterError(f"devices={k}: needs {share} device(s) on each of {n_proc} processes, they have "
+                                    f"{sorted(len(ds) for ds in by_process.values())}")
+    return [d for p in sorted(by_process) for d in by_process[p][:share]]
+
+
+def _check_every_process(devices: list, n_proc: int) -> None:
+    """Refuse a device list that leaves a process out (it could not take part in the program)."""
+    if n_proc == 1:
+        return
+    missing = sorted(set(range(n_proc)) - {d.process_index for d in devices})
+    if missing:
+        raise InvalidParameterError(f"devices must include devices of every process (of {n_proc}); none of "
+                                    f"process(es) {missing}")
 
 
 def batch_mesh(devices: Any = "auto") -> Mesh:
@@ -146,7 +186,7 @@ class BatchPlacement:
                 a = np.concatenate([a, np.repeat(a[-1:], m - n, axis=0)])
             if single:
                 return jax.device_put(a, self.mesh.devices.ravel()[0])
-            return jax.make_array_from_callback(a.shape, self.batched, lambda idx: a[idx])
+            return jax.make_array_from_callback(a.shape, self.batched, lambda idx: a[idx], dtype=a.dtype)
 
         return jax.tree_util.tree_map(one, tree)
 
@@ -157,7 +197,7 @@ class BatchPlacement:
 
         def one(x):
             a = np.asarray(x)
-            return jax.make_array_from_callback(a.shape, self.replicated, lambda idx: a[idx])
+            return jax.make_array_from_callback(a.shape, self.replicated, lambda idx: a[idx], dtype=a.dtype)
 
         return jax.tree_util.tree_map(one, tree)
 

@@ -203,6 +203,23 @@ def test_bad_device_choices_are_named(bad):
         resolve_devices(bad)
 
 
+def test_a_device_count_is_split_evenly_over_processes():
+    from types import SimpleNamespace
+
+    from ngik_jax.sharding import _check_every_process, _first_of_each_process
+
+    devs = [SimpleNamespace(process_index=p, id=10 * p + i) for p in range(2) for i in range(3)]
+    assert [d.id for d in _first_of_each_process(devs, 4, 2)] == [0, 1, 10, 11]
+    assert [d.id for d in _first_of_each_process(devs, 2, 1)] == [0, 1]
+    with pytest.raises(nj.InvalidParameterError, match="multiple of 2"):
+        _first_of_each_process(devs, 3, 2)
+    with pytest.raises(nj.InvalidParameterError, match="on each of 2 processes"):
+        _first_of_each_process(devs[:4], 4, 2)  # process 1 has only one
+    with pytest.raises(nj.InvalidParameterError, match=r"none of process\(es\) \[1\]"):
+        _check_every_process(devs[:3], 2)
+    _check_every_process(devs[:3], 1)
+
+
 def test_put_refuses_a_wrong_batch_axis():
     with pytest.raises(nj.InvalidParameterError, match="leading axis of 4"):
         BatchPlacement(1).put(np.zeros((3, 2)), 4)
