@@ -223,8 +223,9 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
     Returns:
       A :class:`TaskFn` of dimension 1 (rad, in (-pi, pi]), labelled
-      ``"angle(<a>-><b>)"`` (``"angle(<a>-><b>) in <relative_to>"`` with a
-      reference frame).
+      ``"angle(<a>-><b>, <plane>)"``, the plane named by its axes (``"xy"``,
+      ``"zx"``...: the angle runs from the first towards the second), and
+      ``" in <relative_to>"`` added with a reference frame.
 
     Example:
       >>> import numpy as np, ngik_jax as nj
@@ -232,8 +233,8 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
       >>> q = np.array([0.0, np.pi / 2])                    # elbow bent: the tip at (0.3, 0.3, 0)
       >>> poses = nj.forward(arm, q, contacts=False)
       >>> bearing = nj.tasks.angle(arm, (0.0, 0.0, 0.0), "tip", axes=(0, 1))
-      >>> np.asarray(bearing(poses, q, None), float).round(3).tolist()              # 45 degrees
-      [0.785]
+      >>> np.asarray(bearing(poses, q, None), float).round(3).tolist(), bearing.labels   # 45 degrees
+      ([0.785], ('angle([0.0, 0.0, 0.0]->tip, xy)',))
     """
     try:
         given = tuple(axes)
@@ -253,7 +254,7 @@ def angle(robot, a: Any, b: Any, *, axes: tuple[int, int] = (0, 1), relative_to:
 
     params = {"a": pa.value if pa.value is not None else jnp.zeros(3, jnp.float32),
               "b": pb.value if pb.value is not None else jnp.zeros(3, jnp.float32)}
-    return TaskFn(fn, 1, params, _labels([f"angle({pa.label}->{pb.label})"], relative_to),
+    return TaskFn(fn, 1, params, _labels([f"angle({pa.label}->{pb.label}, {'xyz'[i]}{'xyz'[j]})"], relative_to),
                   {"kind": "angle", "a": pa.label, "b": pb.label, "axes": [i, j], "relative_to": relative_to})
 
 

@@ -127,8 +127,8 @@ def test_dims_and_labels(parts, space):
     assert parts["pos_rel"].labels == ("tip.x in link1", "tip.y in link1", "tip.z in link1")
     assert parts["rot_rel"].labels == ("tip.axis.x in link1", "tip.axis.z in link1")
     assert parts["rot"].labels == ("tip.axis.x", "tip.axis.y", "tip.axis.z")
-    assert parts["angle_rel"].labels == ("angle(link1->tip) in link1",)
-    assert parts["angle_xz"].labels == ("angle(link1->tip)",)
+    assert parts["angle_rel"].labels == ("angle(link1->tip, xz) in link1",)
+    assert parts["angle_xz"].labels == ("angle(link1->tip, xz)",)
     assert space.spec["kind"] == "concat" and len(space.spec["parts"]) == len(parts)
 
 
