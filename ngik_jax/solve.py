@@ -164,7 +164,7 @@ class Solver:
 
     def objective(self, X, problem: Problem):
         """Total costs of a population ``X`` (pop, n_motors) for one problem (JAX)."""
-        return jax.vmap(lambda q: self._evaluate(q, problem).total)(X)
+        return self._objective_with_terms(X, problem)[0]
 
     def _objective_with_terms(self, X, problem: Problem):
         """``(totals (pop,), CostValue of each member)``: the optimizer's objective with the terms as aux."""
