@@ -5,8 +5,9 @@ orientation, pointing on the iCub table scene) is timed whole, then with each
 term left out, then each term alone, and the kinematics pass by itself (with
 and without the contact distances). Every variant is ``jit(vmap(f))`` over the
 same batch and returns one number per posture, so they differ only in the work
-done (XLA removes what a variant does not use); they are timed interleaved, one
-call of each per round, and the medians reported. For each variant the table
+done (XLA removes what a variant does not use); they are compiled and timed
+interleaved, one call of each per round, by ``benchmarks/throughput.py``'s
+``compile_function`` and ``time_compiled``, and the medians reported. For each variant the table
 also gives XLA's own estimate of its floating-point operations and bytes
 accessed per posture (``compiled.cost_analysis()``), which do not depend on
 the machine's load, and the rate those imply.
@@ -29,8 +30,6 @@ import platform
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -85,32 +84,24 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
 
     import jax
-    import jax.numpy as jnp
+    from throughput import compile_function, time_compiled
 
     import ngik_jax as nj
 
     robot = nj.robots.icub(args.scene)
     world = nj.default_world(robot)
-    Q = jnp.asarray(robot.random_postures(np.random.default_rng(0), args.batch), jnp.float32)
-    compiled, rows = {}, {}
+    comp = {}
     for name, f in variants(robot, world).items():
-        t = time.perf_counter()
-        compiled[name] = jax.jit(jax.vmap(f)).lower(Q).compile()
-        jax.block_until_ready(compiled[name](Q))
-        flops, nbytes = cost_model(compiled[name], args.batch)
-        rows[name] = dict(compile_s=time.perf_counter() - t, flops=flops, bytes=nbytes, times=[])
-        print(f"compiled {name} in {rows[name]['compile_s']:.1f} s", flush=True)
-    for _ in range(args.repeats):
-        for name, c in compiled.items():
-            t = time.perf_counter()
-            jax.block_until_ready(c(Q))
-            rows[name]["times"].append(time.perf_counter() - t)
-    full = float(np.median(rows["full cost"]["times"]))
-    for r in rows.values():
-        med = float(np.median(r["times"]))
-        r.update(median_s=med, rate=args.batch / med, ns_per_posture=med / args.batch * 1e9, share_of_full=med / full)
-        r["gflops_achieved"] = None if r["flops"] is None else r["flops"] * r["rate"] / 1e9
-        r["gbytes_per_s"] = None if r["bytes"] is None else r["bytes"] * r["rate"] / 1e9
+        comp[name] = compile_function(dict(fn=jax.jit(jax.vmap(f)), contacts_module=None), robot, args.batch)
+        print(f"compiled {name} in {comp[name][2]:.1f} s", flush=True)
+    rows = time_compiled(comp, args.batch, args.repeats)
+    full = rows["full cost"]["median_s"]
+    for name, r in rows.items():
+        flops, nbytes = cost_model(comp[name][0], args.batch)
+        r.update(flops=flops, bytes=nbytes, ns_per_posture=r["median_s"] / args.batch * 1e9,
+                 share_of_full=r["median_s"] / full)
+        r["gflops_achieved"] = None if flops is None else flops * r["rate"] / 1e9
+        r["gbytes_per_s"] = None if nbytes is None else nbytes * r["rate"] / 1e9
 
     dev = jax.devices()[0]
     g = lambda x, f: "" if x is None else f.format(x)

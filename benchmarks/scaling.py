@@ -172,7 +172,7 @@ def main(argv=None) -> dict:
         r["efficiency"] = bld[0]["wall_s"] * bld[0]["devices"] / (r["devices"] * r["wall_s"])
     dev = jax.devices()[0]
     out = dict(device=f"{n_all} x {dev.device_kind}", platform=dev.platform, host=platform.node(),
-               processes=jax.process_count(), settings={k: v for k, v in vars(args).items() if k != "out"},
+               processes=n_proc, settings={k: v for k, v in vars(args).items() if k != "out"},
                throughput=thr, build=bld)
     lines = [f"device: {out['device']} ({out['platform']}, {out['processes']} process(es))", "",
              "| devices | full-cost postures/s | efficiency | map nodes | build wall (s) | solve (s) | connect (s) | efficiency |",

@@ -212,9 +212,21 @@ def time_functions(entries: dict, robot, batch: int, repeats: int) -> dict:
     Returns:
       name -> dict of the median and min over ``repeats`` calls.
     """
+    comp = {name: compile_function(entry, robot, batch) for name, entry in entries.items()}
+    return time_compiled(comp, batch, repeats)
+
+
+def time_compiled(comp: dict, batch: int, repeats: int) -> dict:
+    """Time compiled batch functions interleaved, one call of each per round.
+
+    Args:
+      comp: name -> ``(compiled, Q, compile_s)`` (see :func:`compile_function`).
+
+    Returns:
+      name -> dict of the median and min over ``repeats`` calls.
+    """
     import jax
 
-    comp = {name: compile_function(entry, robot, batch) for name, entry in entries.items()}
     times = {name: [] for name in comp}
     for _ in range(repeats):
         for name, (compiled, Q, _) in comp.items():
