@@ -135,6 +135,11 @@ class EdgeChecker:
       max_points: most sample points one call may need; a call beyond it is
         refused with the estimate before anything runs.
 
+    Its counters: ``n_calls`` (calls of :meth:`check`), ``n_points`` (sample
+    points evaluated), ``n_edges`` and ``n_blocked`` (segments checked, and of
+    those found invalid), ``n_traces`` (compiles). For a progress bar, pass
+    ``progress=`` to :meth:`check` (or to the checker's call).
+
     Example:
       >>> checker = EdgeChecker(robot)                        # doctest: +SKIP
       >>> edge_ok, key = checker.for_world(world)             # doctest: +SKIP
@@ -184,6 +189,8 @@ class EdgeChecker:
         self.n_traces = 0  # compiles of the device function (one per bucket used)
         self.n_calls = 0
         self.n_points = 0
+        self.n_edges = 0  # segments checked (all calls)
+        self.n_blocked = 0  # of which invalid
         self.placement = BatchPlacement(devices)
         self._device = jax.jit(self._check_points)
 
@@ -247,21 +254,38 @@ class EdgeChecker:
         self.n_points += total
         return place.gather(ok, len(counts))
 
-    def check(self, qa: Any, qb: Any, world: World | None = None) -> np.ndarray:
+    def check(
+        self,
+        qa: Any,
+        qb: Any,
+        world: World | None = None,
+        *,
+        progress: Callable[[int, int], Any] | None = None,
+    ) -> np.ndarray:
         """Validity of straight segments ``qa[i] -> qb[i]`` in a world.
 
         Args:
           qa: (E, n_motors) segment starts, radians.
           qb: (E, n_motors) segment ends.
           world: the world; default the checker's default world.
+          progress: None, or ``progress(done, total)`` called with ``(0, E)``
+            before the first device call and ``(done, E)`` after each chunk
+            (``done``: segments fully checked so far, ending at ``E``); the
+            first call's compile runs between the first two reports
+            (:attr:`n_traces` is 0 until then). Not called when ``E == 0``.
 
         Returns:
           (E,) bool, True where every sample point of the segment is valid.
 
         Raises:
           ShapeError: mismatched or wrong shapes.
-          InvalidParameterError: NaN or infinite postures.
+          InvalidParameterError: NaN or infinite postures, or a ``progress``
+            that is not callable.
         """
+        if progress is not None and not callable(progress):
+            raise InvalidParameterError(
+                f"progress must be None or a function (done, total), got {type(progress).__name__}"
+            )
         qa, qb = self._postures(qa, "qa"), self._postures(qb, "qb")
         if qa.shape != qb.shape:
             raise ShapeError(f"qa and qb must have the same shape, got {qa.shape} and {qb.shape}")
@@ -276,14 +300,25 @@ class EdgeChecker:
                 f"checking these {len(qa)} segments at max_step={self.max_step:g} needs {total:.3g} "
                 f"sample points, more than max_points={self.max_points}: take a larger max_step"
             )
+        n_segments = len(qa)
         qa, qb, counts, owner = self._pieces(qa, qb, counts)
-        parts = [self._run(qa[s:e], qb[s:e], counts[s:e], world) for s, e in self._chunks(counts)]
+        if progress is not None:
+            progress(0, n_segments)
+        # segments done once piece i is: those whose last piece is at or before i
+        done = np.arange(1, len(qa) + 1) if owner is None else np.cumsum(np.r_[owner[1:] != owner[:-1], True])
+        parts = []
+        for s, e in self._chunks(counts):
+            parts.append(self._run(qa[s:e], qb[s:e], counts[s:e], world))
+            if progress is not None:
+                progress(int(done[e - 1]), n_segments)
         ok = np.concatenate(parts)
-        if owner is None:
-            return ok
-        whole = np.ones(owner[-1] + 1, bool)
-        np.logical_and.at(whole, owner, ok)  # a segment is free when all its pieces are
-        return whole
+        if owner is not None:
+            whole = np.ones(n_segments, bool)
+            np.logical_and.at(whole, owner, ok)  # a segment is free when all its pieces are
+            ok = whole
+        self.n_edges += n_segments
+        self.n_blocked += int(n_segments - ok.sum())
+        return ok
 
     def _pieces(self, qa: np.ndarray, qb: np.ndarray, counts: np.ndarray):
         """Split segments needing more points than the largest bucket into
@@ -333,13 +368,21 @@ class EdgeChecker:
         world = self.default_world if world is None else checks.check_world(self.robot, world)
         return lambda qa, qb: self.check(qa, qb, world)
 
-    def __call__(self, qa: Any, qb: Any, world_key: Hashable = None) -> np.ndarray:
+    def __call__(
+        self,
+        qa: Any,
+        qb: Any,
+        world_key: Hashable = None,
+        *,
+        progress: Callable[[int, int], Any] | None = None,
+    ) -> np.ndarray:
         """The planner's ``edge_checker(qa, qb, world_key) -> bool (E,)``.
 
         Args:
           qa, qb: (E, n_motors) segment ends.
           world_key: a key returned by :meth:`register` / :meth:`for_world`, or
             None for the default world.
+          progress: see :meth:`check`.
 
         Raises:
           UnknownNameError: the key was never registered.
@@ -354,4 +397,4 @@ class EdgeChecker:
                     f"unknown world key {world_key!r}: register the world with checker.register(world) "
                     f"or checker.for_world(world) ({len(self._worlds)} registered)"
                 ) from None
-        return self.check(qa, qb, world)
+        return self.check(qa, qb, world, progress=progress)

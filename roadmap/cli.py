@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import inspect
 import io
 import os
@@ -273,71 +274,49 @@ def _ticking(bar, every: float = 0.5):
             thread.join()
 
 
-class _Checks:
-    """An :class:`~roadmap.checker.EdgeChecker` run in chunks under a progress bar.
-
-    Chunks hold at most the checker's point bucket, so every call reuses its
-    single compiled shape; the first call's compile shows on the bar.
-    """
-
-    def __init__(self, checker, progress: bool) -> None:
-        self.checker, self.progress = checker, progress
-        self.worlds: dict[Any, Any] = {}
-        self.edges = 0
-        self.blocked = 0
-
-    def run(self, qa: np.ndarray, qb: np.ndarray, world, desc: str) -> np.ndarray:
-        from roadmap.checker import segment_points
-
-        qa, qb = np.asarray(qa, np.float64), np.asarray(qb, np.float64)
-        counts = segment_points(qa, qb, self.checker.max_step)
-        cap = self.checker.point_buckets[-1]
-        out = []
-        with _bar(self.progress and len(qa) > 0, total=len(qa), desc=desc, unit="edge", leave=False) as bar:
-            start = 0
-            while start < len(qa):
-                end = start + max(1, int(np.searchsorted(np.cumsum(counts[start:]), cap, side="right")))
-                if self.checker.n_traces == 0:
-                    bar.set_postfix_str("compiling the edge checker")
-                with _ticking(bar):
-                    out.append(self.checker.check(qa[start:end], qb[start:end], world))
-                bar.set_postfix_str("")
-                bar.update(end - start)
-                start = end
-        ok = np.concatenate(out) if out else np.zeros(0, bool)
-        self.edges += len(ok)
-        self.blocked += int((~ok).sum())
-        return ok
-
-    def edge_ok(self, world, desc: str = "checking edges"):
-        """``edge_ok(qa, qb)`` for :meth:`Roadmap.connect_knn`."""
-        return lambda qa, qb: self.run(qa, qb, world, desc)
-
-    def register(self, world) -> bytes:
-        from roadmap.checker import world_key
-
-        key = world_key(world)
-        self.worlds[key] = world
-        return key
-
-    def __call__(self, qa, qb, key) -> np.ndarray:
-        """The planner's ``edge_checker(qa, qb, world_key)``."""
-        return self.run(qa, qb, self.worlds[key], "checking path edges")
-
-
-def _edge_checker(spec, world, progress: bool) -> _Checks:
-    """The checker of a map's hard terms (as the grower builds it), one bucket."""
+def _checker(robot, spec, world):
+    """The edge checker of a map's hard terms (as the grower builds it; the
+    robot's contact pairs when the map's spec is unknown), one point bucket
+    so that every call reuses one compile."""
     from roadmap.checker import EdgeChecker
 
+    if spec is None:
+        return EdgeChecker(robot, world=world, point_buckets=(_CHECK_POINTS,))
     hard = bool(spec.cost.hard_names)
-    checker = EdgeChecker(
+    return EdgeChecker(
         spec.robot,
         spec.cost if hard else None,
         check_pairs=spec.check_pairs or not hard,
         world=world,
         point_buckets=(_CHECK_POINTS,),
     )
-    return _Checks(checker, progress)
+
+
+def _with_bar(check, checker, progress: bool, desc: str):
+    """``check`` (a call of the edge checker taking ``progress=``) drawing a
+    bar per call, opened at the checker's first report; the first call's
+    compile shows on it."""
+    if not progress:
+        return check
+
+    def run(*args):
+        with contextlib.ExitStack() as stack:
+            bar = None
+
+            def report(done: int, total: int) -> None:
+                nonlocal bar
+                if bar is None:
+                    bar = stack.enter_context(_bar(True, total=total, desc=desc, unit="edge", leave=False))
+                    stack.enter_context(_ticking(bar))
+                    if checker.n_traces == 0:
+                        bar.set_postfix_str("compiling the edge checker")
+                    return
+                bar.set_postfix_str("")
+                bar.update(done - bar.n)
+
+            return check(*args, progress=report)
+
+    return run
 
 
 # --------------------------------------------------------------------------- #
@@ -396,7 +375,7 @@ class _Built:
     roadmap: Any
     spec: Any
     stats: Any
-    checks: _Checks
+    checker: Any  # the edge checker (roadmap.checker.EdgeChecker)
     world: Any
     path: Path
     picture: Path
@@ -440,9 +419,10 @@ def _build(
         grower = Grower(spec, settings)
         rm, stats = _grow(grower, seed, ckpt, resume and ckpt.exists(), progress)
         world = grower.world
-        checks = _edge_checker(spec, world, progress)
+        checker = _checker(spec.robot, spec, world)
         if connect_k > 0:
-            stats.edges = grower.connect(rm, checks.edge_ok(world, "joining nodes"), k=connect_k)
+            edge_ok = _with_bar(functools.partial(checker.check, world=world), checker, progress, "joining nodes")
+            stats.edges = grower.connect(rm, edge_ok, k=connect_k)
         rm.meta.info["trm"] = {
             "map": file_name,
             "map_args": map_args,
@@ -457,7 +437,8 @@ def _build(
         }
         rio.save(rm, path)
         picture = plot_map(rm, out / f"{file_name}_map.png", map=name)
-    return _Built(rm, spec, stats, checks, world, path, picture, time.perf_counter() - t0, checks.edges, checks.blocked)
+    seconds = time.perf_counter() - t0
+    return _Built(rm, spec, stats, checker, world, path, picture, seconds, checker.n_edges, checker.n_blocked)
 
 
 def _grow(grower, seed: int, ckpt: Path, resume: bool, progress: bool):
@@ -585,14 +566,6 @@ def _icub(scene: str, rm):
     return icub(scene)
 
 
-def _checks_for(loaded: _Loaded, world, progress: bool) -> _Checks:
-    if loaded.spec is not None:
-        return _edge_checker(loaded.spec, world, progress)
-    from roadmap.checker import EdgeChecker
-
-    return _Checks(EdgeChecker(loaded.robot, world=world, point_buckets=(_CHECK_POINTS,)), progress)
-
-
 # --------------------------------------------------------------------------- #
 # Planning.
 # --------------------------------------------------------------------------- #
@@ -649,12 +622,13 @@ class _Planned:
     quality: Any = None
 
 
-def _plan(rm, name: str, robot, checks: _Checks, world, start: np.ndarray, goal: np.ndarray):
+def _plan(rm, name: str, robot, checker, world, start: np.ndarray, goal: np.ndarray, progress: bool):
     """A* with lazy edge checks to a task-space goal, in ``world``."""
     from roadmap.planner import Planner
 
-    key = checks.register(world)
-    planner = Planner(rm, checks, velocity_limits=robot.velocity_limits)
+    key = checker.register(world)
+    edge_checker = _with_bar(checker, checker, progress, "checking path edges")
+    planner = Planner(rm, edge_checker, velocity_limits=robot.velocity_limits)
     return planner.plan(start, goal, map=name, world_key=key)
 
 
@@ -787,9 +761,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     _check_dim(goal, rm.task_dim(name), "--goal")
     start = _start_posture(args.start, rm, name, robot)
     world = _world(robot, args.move_obstacle)
-    checks = _checks_for(loaded, world, not args.quiet)
+    checker = _checker(robot, loaded.spec, world)
     out = Path(args.out) if args.out else Path(args.mapfile).resolve().parent
-    plan = _plan(rm, name, robot, checks, world, start, goal)
+    plan = _plan(rm, name, robot, checker, world, start, goal, not args.quiet)
     planned = _draw_plan(rm, name, robot, plan, world, goal, out, args.camera, not args.quiet)
     _print_plan(planned)
     _print_pictures(planned.pictures)
@@ -928,7 +902,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     for goal in _far_goals(rm, name, robot):
         _say(f"planning from home to the far side of the map: goal {np.round(goal, 3).tolist()} (m)")
         try:
-            plan = _plan(rm, name, robot, b.checks, b.world, np.asarray(robot.home), goal)
+            plan = _plan(rm, name, robot, b.checker, b.world, np.asarray(robot.home), goal, progress)
             break
         except PlanningError as exc:  # a sparse map: try the next far node
             failure = exc

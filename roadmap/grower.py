@@ -39,6 +39,7 @@ import signal
 import threading
 import time
 import weakref
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Self
@@ -986,7 +987,7 @@ class Grower:
         self,
         *,
         seed: int = 0,
-        progress: bool = False,
+        progress: bool | Callable[[dict[str, Any]], Any] = False,
         checkpoint: str | os.PathLike | None = None,
         resume: bool = False,
         roadmap: Roadmap | None = None,
@@ -995,7 +996,12 @@ class Grower:
 
         Args:
           seed: the build's seed (same seed, same map).
-          progress: show a tqdm bar (nodes, coverage, success rate).
+          progress: True: show a tqdm bar (nodes, coverage, success rate);
+            False: nothing; a function: ``progress(row)`` called after every
+            round (once the checkpoint holds it) with that round's
+            :attr:`GrowStats.history` row (a copy) plus ``"success_rate"``
+            (so far), ``"max_nodes"`` and ``"initial_nodes"`` (the map's
+            nodes before this call's first round).
           checkpoint: file written atomically after every round (the roadmap,
             the round index, the statistics); None: no checkpoint. On several
             hosts only process 0 writes it (put it on a shared file system
@@ -1021,7 +1027,10 @@ class Grower:
         """
         t_start = time.perf_counter()
         seed = checks.check_seed(seed)
-        checks.check_bool(progress, "progress")
+        if not (callable(progress) or isinstance(progress, bool | np.bool_)):
+            raise InvalidParameterError(
+                f"progress must be True, False or a function of a round's statistics, got {progress!r}"
+            )
         checks.check_bool(resume, "resume")
         if checkpoint is not None and not isinstance(checkpoint, str | os.PathLike):
             raise InvalidParameterError(f"checkpoint must be a path or None, got {type(checkpoint).__name__}")
@@ -1054,7 +1063,7 @@ class Grower:
         idle: int,
         stats: GrowStats,
         checkpoint,
-        progress: bool,
+        progress: bool | Callable[[dict[str, Any]], Any],
         signals: _Signals,
         t_start: float,
     ) -> None:
@@ -1063,7 +1072,8 @@ class Grower:
         checkpoint are not: a signal arriving then is raised once they are done,
         so the roadmap and the checkpoint always hold whole rounds."""
         s, spec = self.settings, self.spec
-        bar = _progress(progress, s.max_nodes, len(rm.nodes_in_map(spec.name)), spec.name)
+        initial = len(rm.nodes_in_map(spec.name))
+        report, close = _progress(progress, s.max_nodes, initial, spec.name)
         try:
             while True:
                 stats.nodes, stats.coverage = len(rm.nodes_in_map(spec.name)), self.coverage(rm)
@@ -1094,12 +1104,11 @@ class Grower:
                     stats.success_rate = sum(h["added"] for h in stats.history) / max(stats.solves, 1)
                     if checkpoint is not None:
                         self._save(checkpoint, rm, seed, rnd, idle, stats)
-                if bar is not None:
-                    bar.update(added)
-                    bar.set_postfix(cov=f"{stats.history[-1]['coverage']:.2f}", succ=f"{stats.success_rate:.2f}")
+                if report is not None:
+                    row = dict(stats.history[-1], success_rate=stats.success_rate)
+                    report(row | {"max_nodes": s.max_nodes, "initial_nodes": initial})
         finally:
-            if bar is not None:
-                bar.close()
+            close()
 
     def _stop(self, stats: GrowStats, rnd: int, idle: int, elapsed: float) -> str:
         s = self.settings
@@ -1285,12 +1294,21 @@ class _Signals:
             raise KeyboardInterrupt(name)
 
 
-def _progress(enabled: bool, total: int, initial: int, name: str):
-    if not enabled:
-        return None
+def _progress(progress, total: int, initial: int, name: str):
+    """The per-round report function of ``grow(progress=...)`` (None: none) and its closer."""
+    if callable(progress):
+        return progress, lambda: None
+    if not progress:
+        return None, lambda: None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, desc=f"map {name}", unit="node")
+    bar = tqdm(total=total, initial=initial, desc=f"map {name}", unit="node")
+
+    def report(row: dict[str, Any]) -> None:
+        bar.update(row["added"])
+        bar.set_postfix(cov=f"{row['coverage']:.2f}", succ=f"{row['success_rate']:.2f}")
+
+    return report, bar.close
 
 
 def grow(
@@ -1298,7 +1316,7 @@ def grow(
     settings: GrowSettings | None = None,
     *,
     seed: int = 0,
-    progress: bool = False,
+    progress: bool | Callable[[dict[str, Any]], Any] = False,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
     roadmap: Roadmap | None = None,

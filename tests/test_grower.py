@@ -284,6 +284,42 @@ def test_checker_chunks_calls_larger_than_its_largest_bucket(checker):
     assert ok.tolist() == [False, True, True, False] * reps
 
 
+def test_checker_reports_its_progress_chunk_by_chunk(checker, toy, world):
+    qa, qb = np.tile(sweep_edges()[0], (6, 1)), np.tile(sweep_edges()[1], (6, 1))  # 6 x 174 points: chunks
+    reports: list[tuple[int, int]] = []
+    edges, blocked = checker.n_edges, checker.n_blocked
+    ok = checker.check(qa, qb, progress=lambda done, total: reports.append((done, total)))
+    assert ok.tolist() == [False, True, True, False] * 6
+    assert reports[0] == (0, 24) and reports[-1] == (24, 24) and len(reports) >= 3
+    assert all(b[0] > a[0] and b[1] == 24 for a, b in zip(reports, reports[1:]))
+    assert (checker.n_edges - edges, checker.n_blocked - blocked) == (24, 12)
+    # the planner's call form takes it too; segments split into pieces count once, when their last piece is done
+    small = EdgeChecker(toy, max_step=0.02, world=world, point_buckets=(16,))
+    reports.clear()
+    key = small.register(world)
+    ok = small(qa[:4], qb[:4], key, progress=lambda done, total: reports.append((done, total)))
+    assert ok.tolist() == [False, True, True, False]
+    assert reports[0] == (0, 4) and reports[-1] == (4, 4) and len(reports) > 5  # 174 points in 14-step pieces
+    assert [d for d, _ in reports] == sorted(d for d, _ in reports)
+    reports.clear()
+    assert small.check(np.zeros((0, 3)), np.zeros((0, 3)), progress=reports.append).shape == (0,) and not reports
+    with pytest.raises(nj.InvalidParameterError, match="progress"):
+        checker.check(qa, qb, progress="yes")
+
+
+def test_grow_reports_each_round_to_a_progress_function(grower):
+    rows: list[dict] = []
+    rm, stats = grower.with_stops(max_rounds=2).grow(seed=0, progress=rows.append)
+    assert [r["round"] for r in rows] == [1, 2]
+    for row, hist in zip(rows, stats.history):
+        assert {k: row[k] for k in hist} == hist
+        assert row["max_nodes"] == grower.settings.max_nodes and row["initial_nodes"] == 0
+    assert rows[-1]["nodes"] == stats.nodes == len(rm)
+    assert rows[-1]["success_rate"] == stats.success_rate
+    with pytest.raises(nj.InvalidParameterError, match="progress"):
+        grower.grow(seed=0, progress="yes")
+
+
 def test_checker_with_a_hard_cost_term(toy, world):
     ignore_ball = costs.collision(toy, ignore=("ball",))
     chk = EdgeChecker(toy, ignore_ball, check_pairs=False, max_step=0.02, world=world, point_buckets=(256,))
