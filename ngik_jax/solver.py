@@ -85,6 +85,14 @@ class SolveResult(NamedTuple):
       polish_evals: () evaluations the polish spent (included in
         ``n_evals``; a gradient counts as
         :data:`~ngik_jax.polish.GRADIENT_EVALS`).
+      history_terms: with ``Solver(history_terms=True)``, dict term name ->
+        (H,) weighted value of each term at the best-so-far posture after
+        each generation, aligned with ``history_cost`` (they sum to it);
+        None otherwise. Without polish or noise its last column is
+        ``terms``; a polish runs after the search (its result is in
+        ``terms``, the search's in ``search_cost``).
+      history_raw: the same for the unweighted values (as ``raw``), e.g. a
+        position term's squared distance: when it reached the target.
     """
 
     q: np.ndarray
@@ -101,6 +109,8 @@ class SolveResult(NamedTuple):
     search_cost: np.ndarray | None = None
     polish_steps: np.ndarray | None = None
     polish_evals: np.ndarray | None = None
+    history_terms: dict | None = None
+    history_raw: dict | None = None
 
     def stop_reason_name(self) -> str | list[str]:
         """Name(s) of the stop rule(s) that ended the run."""
@@ -196,6 +206,11 @@ class Solver:
         two generations (a gradient, a line search of ``popsize`` trials),
         so the polish's worst case is ``polish_steps`` times two
         populations.
+      history_terms: also record each term's value at the best-so-far
+        posture after every generation (:attr:`SolveResult.history_terms`
+        and ``history_raw``): the best's terms are already known in the
+        loop (no extra evaluation), each generation writes one row. Off (the
+        default), the compiled solve is the one without it.
     """
 
     def __init__(
@@ -221,6 +236,7 @@ class Solver:
         polish_lr: float = 0.01,
         polish_memory: int = 10,
         polish_gradient: str = "autodiff",
+        history_terms: bool = False,
     ):
         checks.check_robot(robot)
         if not isinstance(cost, Cost):
@@ -228,6 +244,8 @@ class Solver:
                 f"cost must be a ngik_jax.Cost (see ngik_jax.compose), got {type(cost).__name__}"
             )
         self.robot, self.cost = robot, cost
+        #: whether solves record the terms per generation (SolveResult.history_terms)
+        self.history_terms = checks.check_bool(history_terms, "history_terms")
         if popsize is not None:
             popsize = checks.check_int(popsize, "popsize", minimum=1)
         max_evals = checks.check_int(max_evals, "max_evals", minimum=1, maximum=_MAX_EVALS)  # int32 counters
@@ -373,6 +391,7 @@ class Solver:
             limit_penalty=s["limit_penalty"],
             has_aux=True,
             refine=self._refine,
+            history_aux=self.history_terms,
         )
         value, zero = res.aux, jnp.zeros((), jnp.int32)
         info = (res.cost, zero, zero)
@@ -510,7 +529,9 @@ class Solver:
         Returns:
           A :class:`SolveResult` with a leading axis P: ``search_cost`` is the
           start's cost, ``n_evals`` counts the start's evaluation and the
-          polish's, ``history_cost`` holds the start's and the final cost,
+          polish's, ``history_cost`` holds the start's and the final cost
+          (``history_terms``, ``history_raw``: the start's and the final
+          terms, with ``history_terms=True``),
           ``stop_reason`` is ``"max_evals"`` where the step budget ran out
           and ``"patience"`` where no further step passed the check.
 
@@ -528,6 +549,7 @@ class Solver:
         pol, start = place.gather(self._polish_many(*place.put((Q0, problems), n)), n)
         g = np.asarray
         steps = g(pol.n_steps)
+        both = lambda a, b: {k: np.stack([g(a[k]), g(b[k])], -1) for k in a} if self.history_terms else None
         return SolveResult(
             q=g(pol.x),
             cost=g(pol.value.total),
@@ -543,6 +565,8 @@ class Solver:
             search_cost=g(start.total),
             polish_steps=steps,
             polish_evals=g(pol.n_evals),
+            history_terms=both(start.terms, pol.value.terms),
+            history_raw=both(start.raw, pol.value.raw),
         )
 
     @staticmethod
@@ -728,6 +752,7 @@ def _check_keys(keys: Any, n: int | None, name: str) -> jax.Array:
 
 def _to_numpy(res, value, info) -> SolveResult:
     g = lambda x: np.asarray(x)
+    hist = res.history_aux  # a CostValue with a history axis, or None
     return SolveResult(
         q=g(res.x),
         cost=g(value.total),
@@ -743,6 +768,8 @@ def _to_numpy(res, value, info) -> SolveResult:
         search_cost=g(info[0]),
         polish_steps=g(info[1]),
         polish_evals=g(info[2]),
+        history_terms=None if hist is None else {k: g(v) for k, v in hist.terms.items()},
+        history_raw=None if hist is None else {k: g(v) for k, v in hist.raw.items()},
     )
 
 

@@ -267,3 +267,45 @@ def test_step_size_and_learning_rate_are_keywords_of_the_solver(toy, reach):
 def test_ragged_keys_are_refused_by_name(toy_solver):
     with pytest.raises(nj.ShapeError, match="keys must be a rectangular array"):
         toy_solver.solve_batch(np.zeros((2, 3)), keys=[[1, 2], [3]])
+
+
+def test_a_solve_records_each_term_per_generation_when_asked(toy, toy_solver, reach, toy_targets):
+    cost = nj.compose(
+        reach=costs.position(toy, "tip", (0.9, 0.0, 0.5), weight=100.0), home=costs.home_posture(toy, weight=0.01)
+    )
+    solver = nj.Solver(toy, cost, popsize=16, max_evals=1600, patience_evals=None, sigma_tol=1e-6, history_terms=True)
+    params = {
+        "reach": dict(cost.params["reach"], target=toy_targets[0].astype(np.float32)),
+        "home": cost.params["home"],
+    }
+    problems = solver.stack([solver.problem(params=params)] * 2)
+    res = solver.solve_batch(np.zeros((2, 3)), seed=2, problems=problems)
+    assert set(res.history_terms) == set(res.history_raw) == {"reach", "home"}
+    for k in ("reach", "home"):
+        assert res.history_terms[k].shape == res.history_raw[k].shape == res.history_cost.shape == (2, 100)
+        np.testing.assert_array_equal(res.history_terms[k][:, -1], res.terms[k])  # ends at the result's terms
+        np.testing.assert_array_equal(res.history_raw[k][:, -1], res.raw[k])
+    total = res.history_terms["reach"] + res.history_terms["home"]
+    # the terms of the best so far, generation by generation: they sum to the best cost
+    np.testing.assert_allclose(total, res.history_cost, rtol=1e-5)
+    assert np.all(np.diff(res.history_cost, axis=1) <= 0) and np.all(res.history_cost[:, -1] == res.cost)
+    assert np.all(res.history_terms["reach"][:, 0] > 1e3 * res.terms["reach"])  # the search made progress
+    # when the tip came within 1 mm of the target, and how many evaluations that took
+    reached = res.history_raw["reach"] < 1e-6
+    assert reached[:, -1].all() and not reached[:, 0].any()
+    first = np.argmax(reached, axis=1)
+    assert np.all(res.history_evals[np.arange(2), first] < res.n_evals)
+    one = solver.solve(np.zeros(3), seed=2, params=params)  # one problem: (H,) per term
+    assert one.history_terms["reach"].shape == (100,) and one.history_terms["reach"][-1] == one.terms["reach"]
+    # the polish alone: the start's and the final terms
+    pol = solver.polish(np.zeros((2, 3)), problems=problems)
+    assert pol.history_terms["reach"].shape == (2, 2)
+    np.testing.assert_array_equal(pol.history_terms["reach"][:, -1], pol.terms["reach"])
+    # off by default; refused when not a bool
+    assert toy_solver.solve(np.zeros(3)).history_terms is None
+    with pytest.raises(nj.InvalidParameterError, match="history_terms"):
+        nj.Solver(toy, cost, popsize=16, history_terms=1)
+    with pytest.raises(nj.InvalidParameterError, match="history_aux"):
+        nj.optimizers.minimize(
+            solver.optimizer, lambda X, d: X.sum(1), np.zeros(3), jax.random.key(0), max_evals=32, history_aux=True
+        )

@@ -90,6 +90,10 @@ class MinimizeResult(NamedTuple):
       search_cost, search_evals, refine_steps: with a refinement phase
         (``refine=``), the best cost and the evaluations when the search
         stopped, and the refinement's successful line searches; None without.
+      history_aux: with ``history_aux=True``, the aux of the best-so-far
+        after each generation: each leaf with a leading ``(history_len,)``
+        axis, padded like ``history_cost`` (and like it, the noisy values
+        under robustness noise); None without.
     """
 
     x: Array
@@ -105,6 +109,7 @@ class MinimizeResult(NamedTuple):
     search_cost: Any = None
     search_evals: Any = None
     refine_steps: Any = None
+    history_aux: Any = None
 
 
 class _Loop(NamedTuple):
@@ -127,6 +132,7 @@ class _Loop(NamedTuple):
     search_stop: Any = None  # the search's stop code, once the refinement has begun
     search_cost: Any = None
     search_evals: Any = None
+    history_aux: Any = None  # with history_aux: the best's aux after each generation
 
 
 def stop_reason_name(code: int | Array) -> str:
@@ -209,6 +215,7 @@ class _Static(NamedTuple):
     improve_rtol: float
     has_aux: bool
     refine: Refine | None = None
+    history_aux: bool = False
 
 
 class _Dynamic(NamedTuple):
@@ -304,6 +311,7 @@ def _generation(optimizer: Optimizer, objective: Objective, cfg: _Static, dyn: _
     best_cost = jnp.where(better, found[i], c.best_cost)
     n_evals = c.n_evals + n_new
     slot = jnp.minimum(c.n_gens, cfg.horizon - 1)
+    best_aux = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new[i], old), aux, c.best_aux)
     c = c._replace(
         opt_state=state,
         key=key,
@@ -316,7 +324,10 @@ def _generation(optimizer: Optimizer, objective: Objective, cfg: _Static, dyn: _
         n_nonfinite=c.n_nonfinite + jnp.sum(real & ~jnp.isfinite(penalised)).astype(jnp.int32),
         history_cost=c.history_cost.at[slot].set(best_cost),
         history_evals=c.history_evals.at[slot].set(n_evals),
-        best_aux=jax.tree_util.tree_map(lambda new, old: jnp.where(better, new[i], old), aux, c.best_aux),
+        best_aux=best_aux,
+        history_aux=None
+        if c.history_aux is None
+        else jax.tree_util.tree_map(lambda h, a: h.at[slot].set(a), c.history_aux, best_aux),
         ref=ref,
     )
     if cfg.refine is None:
@@ -386,6 +397,9 @@ def _start(optimizer: Optimizer, objective: Objective, cfg: _Static, x0: Array, 
         search_stop=None if cfg.refine is None else zero,
         search_cost=None if cfg.refine is None else jnp.asarray(jnp.inf, x0.dtype),
         search_evals=None if cfg.refine is None else zero,
+        history_aux=None
+        if not cfg.history_aux
+        else jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (cfg.horizon,) + a.shape), aux),
     )
 
 
@@ -397,6 +411,13 @@ def _finish(end: _Loop, objective: Objective, cfg: _Static, dyn: _Dynamic) -> Mi
         costs, aux = _call(objective, end.best_x[None], dyn, cfg)
         cost = sanitize_costs(costs)[0]
         aux = jax.tree_util.tree_map(lambda a: a[0], aux)
+    history_aux = None
+    if end.history_aux is not None:  # padded with the final best, as history_cost
+
+        def pad(h, best):
+            return jnp.where(filled.reshape((-1,) + (1,) * best.ndim), h, best)
+
+        history_aux = jax.tree_util.tree_map(pad, end.history_aux, end.best_aux)
     return MinimizeResult(
         x=end.best_x,
         cost=cost,
@@ -411,6 +432,7 @@ def _finish(end: _Loop, objective: Objective, cfg: _Static, dyn: _Dynamic) -> Mi
         search_cost=end.search_cost,
         search_evals=end.search_evals,
         refine_steps=None if end.ref is None else end.ref.steps,
+        history_aux=history_aux,
     )
 
 
@@ -460,6 +482,7 @@ def minimize(
     improve_rtol: float = 1e-6,
     has_aux: bool = False,
     refine: Refine | None = None,
+    history_aux: bool = False,
 ) -> MinimizeResult:
     """Minimise ``objective`` with ``optimizer``, entirely on device.
 
@@ -515,6 +538,10 @@ def minimize(
         ``max_evals``, which budgets the search; at most ``refine.steps``
         line searches, two generations each (more where the population has
         fewer than ``d + 1`` rows). None: no refinement.
+      history_aux: also keep the best-so-far's aux after every generation
+        (``MinimizeResult.history_aux``; static; needs ``has_aux``): one
+        write of the best's row per generation, no extra evaluation. Off,
+        the compiled program is the one without the option.
 
     Returns:
       A :class:`MinimizeResult`.
@@ -532,6 +559,10 @@ def minimize(
         raise InvalidParameterError(f"objective must be a function (X, data) -> costs, got {type(objective).__name__}")
     if not isinstance(has_aux, bool):
         raise InvalidParameterError(f"has_aux must be True or False, got {has_aux!r}")
+    if not isinstance(history_aux, bool):
+        raise InvalidParameterError(f"history_aux must be True or False, got {history_aux!r}")
+    if history_aux and not has_aux:
+        raise InvalidParameterError("history_aux records the objective's aux: pass has_aux=True")
     d, pop = optimizer.dim, optimizer.popsize
     if isinstance(x0, str | bytes) or shape_of(x0, "x0") != (d,):
         raise ShapeError(f"x0 must have shape ({d},), got {np.shape(x0)}")
@@ -577,6 +608,7 @@ def minimize(
         float(improve_rtol),
         bool(has_aux),
         refine,
+        history_aux,
     )
     lower, upper = (None if b is None else jnp.asarray(b) for b in (lower, upper))
     dyn = _Dynamic(data, params, lower, upper, sigma_tol, noise_std, limit_penalty)
