@@ -153,14 +153,15 @@ def jaco_cost(robot):
     )
 
 
-def cost_function(robot, cost):
-    """``jit(vmap(q -> total cost))``."""
+def cost_function(robot, cost, forward=None):
+    """``jit(vmap(q -> total cost))``; ``forward(q, world) -> Poses``: default :func:`ngik_jax.forward`."""
     import jax
 
     import ngik_jax as nj
 
     world = nj.default_world(robot)
-    return jax.jit(jax.vmap(lambda q: cost.evaluate(nj.forward(robot, q, world), q, world).total))
+    fk = (lambda q, w: nj.forward(robot, q, w)) if forward is None else forward
+    return jax.jit(jax.vmap(lambda q: cost.evaluate(fk(q, world), q, world).total))
 
 
 def compile_for(fn, robot, batch: int, seed: int = 0):
@@ -336,10 +337,8 @@ def _module_from(git_ref: str, rel: str, name: str):
 
 
 def bench_icub(batch: int, repeats: int, baseline: str) -> dict:
-    from throughput import full_cost, time_compiled
+    from throughput import full_cost, module_forward, time_compiled
 
-    import ngik_jax as nj
-    from ngik_jax import kinematics
     from ngik_jax.robots import icub
 
     robot = icub("table")
@@ -347,17 +346,11 @@ def bench_icub(batch: int, repeats: int, baseline: str) -> dict:
     comp = {"this version": compile_for(fn, robot, batch)}
     old_tree = _module_from(baseline, "ngik_jax/treefk.py", "baseline_treefk")
     old_contacts = _module_from(baseline, "ngik_jax/contacts.py", "baseline_contacts")
-    st = kinematics._state(robot)
-    saved = (kinematics.treefk, kinematics._contacts, kinematics.pair_distances, st["tree"], st["table"])
-    try:  # the other version's kinematics and contacts, swapped in while tracing
-        kinematics.treefk, kinematics._contacts = old_tree, old_contacts
-        kinematics.pair_distances = old_contacts.pair_distances
-        st["tree"] = old_tree.build(robot.mj_model, robot.coupling.A, robot.coupling.b)
-        st["table"] = old_contacts.build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
-        fn_old = cost_function(robot, full_cost(robot))
-        comp[f"{baseline}"] = compile_for(fn_old, robot, batch)
-    finally:
-        kinematics.treefk, kinematics._contacts, kinematics.pair_distances, st["tree"], st["table"] = saved
+    # the other version's kinematics and contacts, through their public functions (nothing patched)
+    tree = old_tree.build(robot.mj_model, robot.coupling.A, robot.coupling.b)
+    table = old_contacts.build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
+    old_forward = module_forward(robot, old_tree, old_contacts, tree, table, fused=True)
+    comp[f"{baseline}"] = compile_for(cost_function(robot, full_cost(robot), old_forward), robot, batch)
     # compiled once more after the baseline: a difference between the two copies
     # of this version is the noise (or an order effect) of the machine
     comp["this version (again)"] = compile_for(fn, robot, batch)
@@ -372,7 +365,6 @@ def bench_icub(batch: int, repeats: int, baseline: str) -> dict:
         f"{rows[baseline]['rate']:.4g}/s, ratio {ratio:.3f}",
         flush=True,
     )
-    _ = nj
     return dict(batch=batch, rates=rows, ratio=ratio, baseline=baseline, npair=robot.npair)
 
 

@@ -153,11 +153,11 @@ def _solver(task: Task, budget: int, polish: str = "none", sigma0: float = SIGMA
         max_evals=budget,
         patience_evals=None,
         limit_penalty=LIMIT_PENALTY,
+        sigma0=sigma0,
+        eta=ETA,
         polish=polish,
         **polish_kw,
     )
-    f32 = jnp.float32
-    s.optimizer_params = s.optimizer_params._replace(sigma0=f32(sigma0), eta_sigma=f32(ETA), eta_B=f32(ETA))
     return s
 
 

@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
     world = nj.default_world(robot)
     comp = {}
     for name, f in variants(robot, world).items():
-        comp[name] = compile_function(dict(fn=jax.jit(jax.vmap(f)), contacts_module=None), robot, args.batch)
+        comp[name] = compile_function(jax.jit(jax.vmap(f)), robot, args.batch)
         print(f"compiled {name} in {comp[name][2]:.1f} s", flush=True)
     rows = time_compiled(comp, args.batch, args.repeats)
     full = rows["full cost"]["median_s"]

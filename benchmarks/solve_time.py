@@ -65,11 +65,9 @@ def table3_single(args) -> list[dict]:
     robot, cost = TABLE3["posture1"]()
     rows = []
     for label, eta in (("paper rates", default_learning_rate(robot.n_motors)), ("eta 0.15", 0.15)):
-        solver = nj.Solver(robot, cost, popsize=args.popsize, max_evals=args.t3_evals, patience_evals=args.t3_patience)
-        if eta is not None:
-            solver.optimizer_params = solver.optimizer_params._replace(
-                eta_sigma=jnp.float32(eta), eta_B=jnp.float32(eta)
-            )
+        solver = nj.Solver(
+            robot, cost, popsize=args.popsize, max_evals=args.t3_evals, patience_evals=args.t3_patience, eta=eta
+        )
         first, wall, res = timed(lambda s: solver.solve(robot.home, seed=s), args.repeats)
         rows.append(
             dict(
@@ -90,8 +88,7 @@ def table3_single(args) -> list[dict]:
 def reach_batches(args) -> list[dict]:
     robot = nj.robots.icub("table")
     cost = reach_cost(robot)
-    solver = nj.Solver(robot, cost, popsize=args.popsize, max_evals=args.evals, patience_evals=None)
-    solver.optimizer_params = solver.optimizer_params._replace(eta_sigma=jnp.float32(0.15), eta_B=jnp.float32(0.15))
+    solver = nj.Solver(robot, cost, popsize=args.popsize, max_evals=args.evals, patience_evals=None, eta=0.15)
     rows = []
     rng = np.random.default_rng(0)
     for n in [int(x) for x in args.problems.split(",")]:

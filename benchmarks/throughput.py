@@ -147,70 +147,130 @@ def full_cost(robot):
     )
 
 
+def module_forward(robot, treefk_module, contacts_module, tree, table, *, fused: bool):
+    """``forward(q, world, contacts=True) -> Poses`` built from given tree-kinematics
+    and contacts modules (another version's files, e.g. ``git show
+    REF:ngik_jax/treefk.py``) through their public functions, as
+    :func:`ngik_jax.forward` does on the tree path: for before/after ratios
+    measured in one run, with nothing of the library patched.
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot` (tree kinematics, primitive contacts).
+      treefk_module, contacts_module: the modules (``kinematics``; ``distances``
+        or ``pair_distances``).
+      tree: ``treefk_module.build(...)`` of the robot's model (trees without a
+        ``reads`` field read joint positions: older versions).
+      table: ``contacts_module.build_pair_table(...)`` of the declared pairs.
+      fused: run the contacts inside the tree pass (``contacts_module.distances``,
+        as the library does) where the tree supports it; else after it
+        (``pair_distances``).
+    """
+    import jax.numpy as jnp
+
+    from ngik_jax.kinematics import Poses
+    from ngik_jax.robot import coupled_qpos
+
+    A, b = (np.asarray(x, np.float32) for x in (robot.coupling.A, robot.coupling.b))
+    reads = getattr(tree, "reads", None)
+    npair = robot.npair
+
+    def extra(gpos, grot, take, nb):  # contacts in the tree pass's own (batch-last) layout
+        return contacts_module.distances(
+            table, gpos, [grot[i][2] for i in range(3)], lambda i, j: grot[i][j], take, nb=nb
+        )
+
+    def forward(q, world, contacts: bool = True):
+        q = jnp.asarray(q, jnp.float32)
+        qpos = coupled_qpos(robot.coupling, q, A, b, xp=jnp)
+        inside = fused and contacts and npair > 0 and reads is not None
+        outs = treefk_module.kinematics(
+            tree,
+            q if reads == "motors" else qpos,
+            jnp.asarray(world.mocap_pos, jnp.float32),
+            jnp.asarray(world.mocap_quat, jnp.float32),
+            *((extra, npair) if inside else ()),
+        )
+        xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = outs[:6]
+        if inside:
+            dist = outs[6]
+        elif contacts and npair > 0:
+            dist = contacts_module.pair_distances(table, geom_pos, geom_mat)
+        else:
+            dist = jnp.zeros((npair,), jnp.float32)
+        return Poses(
+            frame_pos=jnp.concatenate([site_pos, xpos], 0),
+            frame_rot=jnp.concatenate([site_mat, xmat], 0),
+            geom_pos=geom_pos,
+            geom_rot=geom_mat,
+            qpos=qpos,
+            contact_dist=dist,
+            n_penetrating=jnp.sum(dist < 0.0).astype(jnp.int32) if contacts else jnp.zeros((), jnp.int32),
+        )
+
+    return forward
+
+
 def build_functions(robot, world, contacts_module=None, treefk_module=None) -> dict:
     """The jitted batch functions (a), (b), (c): ``fn(Q (B, n_motors)) -> array``.
 
     With ``contacts_module``, (b) and (c) use its ``build_pair_table`` and
-    ``pair_distances`` instead of the library's (patched in while tracing);
-    with ``treefk_module``, (a), (b) and (c) use its ``build`` and
-    ``kinematics`` (the tree kinematics path) instead of the library's.
+    ``pair_distances`` instead of the library's; with ``treefk_module``, (a),
+    (b) and (c) use its ``build`` and ``kinematics`` (the tree kinematics
+    path) instead of the library's (see :func:`module_forward`).
     """
     import jax
     import jax.numpy as jnp
 
-    from ngik_jax import kinematics
+    import ngik_jax as nj
+    from ngik_jax import contacts, treefk
 
     cost = full_cost(robot)
+
+    def forward(q, w, contacts=True):
+        return nj.forward(robot, q, w, contacts=contacts)
+
+    if contacts_module is not None or treefk_module is not None:
+        cp = robot.coupling
+        if treefk_module is None:
+            tree = treefk.build(robot.mj_model, cp.A, cp.b, cp.rotations)
+        else:
+            tree = treefk_module.build(robot.mj_model)
+        pairs = contacts_module or contacts
+        table = pairs.build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
+        # the library's own contacts stay inside the tree pass where that tree supports it
+        forward = module_forward(robot, treefk_module or treefk, pairs, tree, table, fused=contacts_module is None)
 
     def checksum(P):
         return sum(jnp.sum(x) for x in (P.frame_pos, P.frame_rot, P.geom_pos, P.geom_rot))
 
     def kin(q):
-        return checksum(kinematics.forward(robot, q, world, contacts=False))
+        return checksum(forward(q, world, contacts=False))
 
     def kin_contacts(q):
-        P = kinematics.forward(robot, q, world)
+        P = forward(q, world)
         return checksum(P), P.contact_dist, P.n_penetrating
 
     def full(q):
-        return cost.evaluate(kinematics.forward(robot, q, world), q, world).total
+        return cost.evaluate(forward(q, world), q, world).total
 
     fns = {"kinematics": kin, "kinematics+contacts": kin_contacts, "full cost": full}
     out = {}
     for name, f in fns.items():
         if contacts_module is not None and treefk_module is None and name == "kinematics":
             continue
-        out[name] = dict(
-            fn=jax.jit(jax.vmap(f)),
-            contacts_module=contacts_module if name != "kinematics" else None,
-            treefk_module=treefk_module,
-        )
+        out[name] = jax.jit(jax.vmap(f))
     return out
 
 
-def compile_function(entry: dict, robot, batch: int, seed: int = 0):
+def compile_function(fn, robot, batch: int, seed: int = 0):
     """``(compiled, Q, compile_s)``: one batch function compiled for ``batch`` postures."""
     import jax
     import jax.numpy as jnp
 
-    from ngik_jax import kinematics
-
     Q = jnp.asarray(robot.random_postures(np.random.default_rng(seed), batch), jnp.float32)
-    module, tmod = entry["contacts_module"], entry.get("treefk_module")
-    st = kinematics._state(robot)
-    saved = kinematics.pair_distances, st["table"], kinematics.treefk, st["tree"]
-    try:
-        if module is not None:  # swap the contact implementation in while tracing
-            kinematics.pair_distances = module.pair_distances
-            st["table"] = module.build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
-        if tmod is not None:  # and the tree kinematics
-            kinematics.treefk = tmod
-            st["tree"] = tmod.build(robot.mj_model)
-        t = time.perf_counter()
-        compiled = entry["fn"].lower(Q).compile()
-        compile_s = time.perf_counter() - t
-    finally:
-        kinematics.pair_distances, st["table"], kinematics.treefk, st["tree"] = saved
+    t = time.perf_counter()
+    compiled = fn.lower(Q).compile()
+    compile_s = time.perf_counter() - t
     jax.block_until_ready(compiled(Q))
     return compiled, Q, compile_s
 
@@ -221,7 +281,7 @@ def time_functions(entries: dict, robot, batch: int, repeats: int) -> dict:
     Returns:
       name -> dict of the median and min over ``repeats`` calls.
     """
-    comp = {name: compile_function(entry, robot, batch) for name, entry in entries.items()}
+    comp = {name: compile_function(fn, robot, batch) for name, fn in entries.items()}
     return time_compiled(comp, batch, repeats)
 
 
@@ -385,9 +445,9 @@ def main(argv=None) -> dict:
         batches = [300, 3000, 30000] if plat == "cpu" else [300, 3000, 30000, 300000]
     robot = icub(args.scene)
     world = nj.default_world(robot)
-    from ngik_jax import kinematics
+    from ngik_jax.contacts import build_pair_table
 
-    table = kinematics._state(robot)["table"]
+    table = build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2) if robot.npair else None
     entries = build_functions(robot, world)
     if args.baseline_contacts or args.baseline_treefk:
         base = build_functions(

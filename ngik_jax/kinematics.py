@@ -23,7 +23,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import contacts as _contacts
 from ngik_jax import treefk
 from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.checks import (
@@ -33,7 +32,7 @@ from ngik_jax.checks import (
     check_world,
     is_traced,
 )
-from ngik_jax.contacts import build_pair_table, pair_distances
+from ngik_jax.contacts import build_pair_table, distances, pair_distances
 from ngik_jax.errors import ShapeError
 from ngik_jax.robot import coupled_qpos
 from ngik_jax.world import World, default_world
@@ -155,24 +154,15 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
     if st["tree"] is not None:
         tree = st["tree"]
         extra = None
-        # the contacts run inside the tree pass, in its layout (not when a
-        # benchmark swaps in another contacts or tree module)
-        if (
-            want
-            and st["table"] is not None
-            and pair_distances is _contacts.pair_distances
-            and getattr(tree, "reads", None) is not None
-        ):
+        if want and st["table"] is not None:  # the contacts run inside the tree pass, in its layout
             table = st["table"]
 
             def extra(gpos, grot, take, nb):  # contacts in the tree pass's own (batch-last) layout
-                return _contacts.distances(
-                    table, gpos, [grot[i][2] for i in range(3)], lambda i, j: grot[i][j], take, nb=nb
-                )
+                return distances(table, gpos, [grot[i][2] for i in range(3)], lambda i, j: grot[i][j], take, nb=nb)
 
         outs = treefk.kinematics(
             tree,
-            q if getattr(tree, "reads", "qpos") == "motors" else qpos,
+            q if tree.reads == "motors" else qpos,
             jnp.asarray(world.mocap_pos, jnp.float32),
             jnp.asarray(world.mocap_quat, jnp.float32),
             *(() if extra is None else (extra, npair)),
