@@ -21,11 +21,12 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 HERE = Path(__file__).resolve().parent
 
 INSTALL = """\
-# In a fresh Colab runtime, install ngik-jax first; anywhere else this cell does nothing.
+# In a fresh Colab runtime, install ngik-jax first (with pip, saying so); anywhere else this cell does nothing.
 # (Set NGIK_JAX_SOURCE to the pip spec of your copy, e.g. "git+https://<host>/<you>/ngik-jax.git".)
 import importlib.util, os, subprocess, sys
 if importlib.util.find_spec("google.colab") and not importlib.util.find_spec("ngik_jax"):
     source = os.environ.get("NGIK_JAX_SOURCE", "ngik-jax")
+    print(f"installing {source} into this Colab runtime: pip install {source}")
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", source], check=True)"""
 
 SETUP = """\
@@ -594,20 +595,16 @@ display(Image(filename=str(roadmap.plot_map(rm, OUT / "plan.png", path_nodes=pla
 
 Raising the table 3 cm changes only data (the table is a mocap body). The planner
 checks the new path's edges in the new world, drops the blocked ones for that
-world and searches again; edge validity is cached per world.
+world and searches again; edge validity is cached per world. (At the tiny size
+the table rises 1 cm: a map of three nodes has no way around 3 cm.)
 """),
     code("""
-from ngik_jax.errors import PlanningError
-
-raised = nj.move(robot, world, "table", pos=np.asarray(world.mocap_pos[robot.mocap("table")]) + [0, 0, 0.03])
+rise = 0.01 if SIZE == "tiny" else 0.03                      # m
+raised = nj.move(robot, world, "table", pos=np.asarray(world.mocap_pos[robot.mocap("table")]) + [0, 0, rise])
 key2 = checker.register(raised)
-try:
-    plan2 = planner.plan(robot.home, goal, map="reach", world_key=key2)
-    print(f"re-planned through {plan2.nodes}: {plan2.stats.edges_blocked} blocked edges found, "
-          f"{plan2.stats.replans} re-plans")
-except PlanningError as exc:   # a small map may have no way around
-    plan2 = None
-    print("no path in the new world:", exc)
+plan2 = planner.plan(robot.home, goal, map="reach", world_key=key2)   # PlanningError if no way is left
+print(f"re-planned through {plan2.nodes}: {plan2.stats.edges_blocked} blocked edges found, "
+      f"{plan2.stats.replans} re-plans")
 """),
     md("""
 ## Animate the motion
@@ -650,7 +647,6 @@ a plan can then pass from one map to the other.
 """),
     code("""
 import roadmap
-from ngik_jax.errors import PlanningError
 
 SIZES = {   # the grower's measured presets, with the node budget; "tiny" only shows the calls
     "tiny": dict(preset="cpu", grow=dict(problems_per_round=4, popsize=16, max_evals=640, patience_evals=160,
@@ -710,20 +706,15 @@ start = rm.postures[bi[np.argmin(np.linalg.norm(rm.postures[bi] - robot.home, ax
 goal = int(un[np.argmax(rm.tasks("unscrew")[:, 0])])
 # k_connect=1: the start joins only its own node, so the plan has to use the roadmap's edges
 planner = roadmap.Planner(rm, checker, k_connect=1, velocity_limits=robot.velocity_limits)
-try:
-    plan = planner.plan(start, goal, world_key=key)
-    maps_on_path = [rm.graph.nodes[n]["map"] for n in plan.nodes]
-    print(f"{len(plan.nodes)} nodes, maps along the path: {maps_on_path}, {plan.duration:.1f} s")
-except PlanningError as exc:   # tiny maps may not connect
-    plan = None
-    print("no plan:", exc)
+plan = planner.plan(start, goal, world_key=key)   # PlanningError if the maps do not connect
+maps_on_path = [rm.graph.nodes[n]["map"] for n in plan.nodes]
+print(f"{len(plan.nodes)} nodes, maps along the path: {maps_on_path}, {plan.duration:.1f} s")
 """),
     code(f"""
-if plan is not None:
-    png = OUT / "across.png"
-    roadmap.render_postures(robot, plan.waypoints[:: max(1, len(plan.waypoints) // 4)], png,
-                            size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
-    display(Image(filename=str(png)))
+png = OUT / "across.png"
+roadmap.render_postures(robot, plan.waypoints[:: max(1, len(plan.waypoints) // 4)], png,
+                        size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
+display(Image(filename=str(png)))
 """),
     md("""
 The other maps of figure 6 (`hand_rotation`, the held-box maps `box_vertical`,
@@ -748,8 +739,11 @@ else, the floating base included, is held where the model puts it), solve a reac
 solve a batch of them, grow a small map of the hand's reach and plan on it.
 """),
     code("""
+# dm_control holds the model. Where it is missing, this cell installs it into this Python
+# environment with pip, saying so (install it yourself first to choose where it goes).
 import importlib.util, subprocess, sys
 if not importlib.util.find_spec("dm_control"):
+    print(f"dm_control is missing: installing it ({sys.executable} -m pip install dm-control)")
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "dm-control"], check=True)
 
 import dm_control
@@ -848,20 +842,12 @@ print(f"{stats.nodes} nodes, {rm.num_edges} edges, coverage {stats.coverage:.0%}
       f"{time.perf_counter() - t0:.0f} s (with the compile)")
 """),
     code("""
-from ngik_jax.errors import PlanningError
-
 T = np.asarray(rm.tasks("right_hand_xz"))
-plan = None
-if len(T) > 1:
-    planner = roadmap.Planner(rm, grower.checker, velocity_limits=human.velocity_limits)
-    goal = T[np.argmax(np.linalg.norm(T - T[0], axis=1))]       # the far side of the map
-    try:
-        plan = planner.plan(human.home, goal, map="right_hand_xz", world_key=grower.checker.register(grower.world))
-        print(f"path through nodes {plan.nodes}: {plan.length:.2f} rad, {plan.duration:.1f} s")
-    except PlanningError as exc:   # a tiny map may not connect
-        print("no path:", exc)
-display(Image(filename=str(roadmap.plot_map(rm, OUT / "reach_map.png", path_nodes=None if plan is None
-                                            else plan.nodes))))
+planner = roadmap.Planner(rm, grower.checker, velocity_limits=human.velocity_limits)
+goal = T[np.argmax(np.linalg.norm(T - T[0], axis=1))]       # the far side of the map
+plan = planner.plan(human.home, goal, map="right_hand_xz", world_key=grower.checker.register(grower.world))
+print(f"path through nodes {plan.nodes}: {plan.length:.2f} rad, {plan.duration:.1f} s")
+display(Image(filename=str(roadmap.plot_map(rm, OUT / "reach_map.png", path_nodes=plan.nodes))))
 """),
     md("""
 ## Meshes and other geoms
