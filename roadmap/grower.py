@@ -487,6 +487,14 @@ class GrowSettings:
         ``min_separation * d`` of its task point (also between new nodes of one
         round: the lower-cost one is kept).
       max_cost: reject results whose cost ``h`` exceeds this; None: no limit.
+      first_nodes: at most this many nodes from the first round (the solves
+        from the spec's start posture, before the map has a node, lowest
+        cost first); None: all that the separation admits (the paper's). The
+        first round is a global search: its results often lie in different
+        local optima (push_sideways: the right wrist pronated 12 to 26 deg
+        in some, supinated -7 to -20 deg in others), each grows a patch of
+        the map, and where patches meet the map has a seam of edges that
+        turn a motor 30 to 56 deg. One seed grows one family of postures.
 
     Stopping:
       target_coverage: stop when this fraction of the probe points lies within
@@ -515,7 +523,7 @@ class GrowSettings:
     max_evals: int = 15_000
     patience_evals: int | None = 1500
     sigma0: float = 0.1
-    node_sigma0: float | None = 0.05
+    node_sigma0: float | None = 0.02
     eta_sigma: float = 0.15
     eta_B: float = 0.15
     noise_std: float = 0.0
@@ -527,6 +535,7 @@ class GrowSettings:
     k_repel: int | None = None
     min_separation: float = 0.6
     max_cost: float | None = None
+    first_nodes: int | None = 1
     target_coverage: float = 0.99
     cover_radius: float = 1.0
     max_nodes: int = 10_000
@@ -554,6 +563,7 @@ class GrowSettings:
             ("k", 1, MAX_NEIGHBOURS),
             ("k_repel", 0, MAX_NEIGHBOURS),
             ("max_rounds", 1, 2**31 - 1),
+            ("first_nodes", 1, None),
             ("patience_evals", 1, None),
         ):
             v = getattr(self, what)
@@ -921,13 +931,16 @@ class Grower:
         if s.max_cost is not None:
             ok &= cost <= s.max_cost
         sep = s.min_separation * spec.spacing
-        if len(roadmap.nodes_in_map(spec.name)) and ok.any():
+        first = len(roadmap.nodes_in_map(spec.name)) == 0
+        if not first and ok.any():
             _, d = roadmap.nearest_task(T[ok], 1, map=spec.name)
             ok[np.nonzero(ok)[0][d[:, 0] < sep]] = False
         kept: list[int] = []
         for i in np.nonzero(ok)[0][np.argsort(cost[ok], kind="stable")]:
             if all(np.linalg.norm(T[i] - T[j]) >= sep for j in kept):
                 kept.append(int(i))
+        if first and s.first_nodes is not None:
+            kept = kept[: s.first_nodes]
         return np.asarray(kept, np.int64), cost
 
     def step(self, roadmap: Roadmap, seed: int, rnd: int) -> tuple[int, int]:

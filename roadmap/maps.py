@@ -176,16 +176,44 @@ def clearance(robot, *, distance: float = 0.01, ignore=(), weight: float = 0.1) 
     )
 
 
+HAND_HOME_WEIGHT = 1.0
+"""The fingers' weight in the maps' home term (the robot's own is 0.1)."""
+
+_FINGERS = (
+    "hand_finger",
+    "thumb_oppose",
+    "thumb_proximal",
+    "thumb_distal",
+    "index_proximal",
+    "index_distal",
+    "middle_proximal",
+    "middle_distal",
+    "pinky",
+)
+
+
+def _is_finger(motor: str) -> bool:
+    return motor[:2] in ("l_", "r_") and motor[2:] in _FINGERS
+
+
 def _base(robot, *, ignore=(), home_weight: float = 20.0) -> dict[str, Term]:
     """Home posture, collisions and a soft clearance: the part of every map's cost.
 
     The home term is a weighted *mean* over the 41 motors (weights sum to about
-    52), so its weight of 20 makes one arm joint 1 rad off home cost about 0.4,
+    68), so its weight of 20 makes one arm joint 1 rad off home cost about 0.3,
     on the scale of the orientation and pointing terms; at 1 the joints the task
-    does not need (the other arm, the torso) drift freely.
+    does not need (the other arm, the torso) drift freely. The fingers weigh
+    :data:`HAND_HOME_WEIGHT` here, as much as an arm joint, not the robot's
+    0.1: at 0.1 a finger 0.3 rad off home costs 0.003, far below what the
+    search can resolve, so the idle hand's fingers random-walk from node to
+    node (measured, CPU preset, 60 nodes: the idle right arm and hand of the
+    unscrew map 0.32 rad from home against 0.14, of the reach map 0.03 against
+    0.006).
     """
+    weights = np.asarray(robot.home_weights, np.float64).copy()
+    weights[[robot.motor(m) for m in robot.motor_names if _is_finger(m)]] = HAND_HOME_WEIGHT
     return {
-        "home": costs.home_posture(robot, weight=home_weight),
+        "home": costs.home_posture(robot, weights=weights, weight=home_weight),
         "collision": costs.collision(robot, ignore=ignore),
         "clearance": clearance(robot, ignore=ignore),
     }

@@ -8,6 +8,8 @@ map is blocked and the collision checks have something to find.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -63,7 +65,14 @@ def spec(toy, world):
 @pytest.fixture(scope="module")
 def grower(spec):
     settings = GrowSettings(
-        problems_per_round=8, popsize=32, max_evals=2780, patience_evals=600, sigma0=0.3, max_rounds=6, connect_k=4
+        problems_per_round=8,
+        popsize=32,
+        max_evals=2780,
+        patience_evals=600,
+        sigma0=0.3,
+        max_rounds=6,
+        connect_k=4,
+        first_nodes=None,  # every first-round result: more nodes in six rounds
     )
     return Grower(spec, settings)
 
@@ -204,6 +213,18 @@ def test_checkpoint_and_resume_give_the_uninterrupted_map(grower, grown, tmp_pat
         np.testing.assert_array_equal(a, b)
     with pytest.raises(nj.InvalidParameterError, match="another build"):
         grower.grow(seed=5, checkpoint=path, resume=True)
+
+
+def test_the_first_round_keeps_one_seed(grower, spec):
+    """By default a map grows from one node, the first round's lowest-cost result (``first_nodes=1``, issue 13)."""
+    every, _ = grower.with_stops(max_rounds=1).grow(seed=0)  # the module's grower keeps all (first_nodes=None)
+    one, _ = Grower(spec, dataclasses.replace(grower.settings, first_nodes=1, max_rounds=1)).grow(seed=0)
+    assert len(one) == 1 and len(every) > 1
+    np.testing.assert_array_equal(one.postures[0], every.postures[0])
+    assert every.costs[0] == every.costs.min()
+    assert GrowSettings().first_nodes == 1
+    with pytest.raises(nj.InvalidParameterError, match="first_nodes"):
+        GrowSettings(first_nodes=0)
 
 
 def test_stop_rules(grower):

@@ -119,6 +119,6 @@ def test_the_reach_map_is_smooth():
     rm, stats = Grower(spec, settings).grow(seed=0)
     q = map_quality(rm, "reach")
     assert q.nodes >= 25 and q.coverage > 0.95
-    assert q.smoothness_index < 1.8 and q.joint_ratio < 0.45
+    assert q.smoothness_index < 1.6 and q.joint_ratio < 0.4  # measured 1.38 and 0.31
     assert q.nn_edge_share >= 0.9 and q.long_edge_share == 0.0
-    assert q.free_from_rest < 0.15 and q.max_motor_change_deg < 12
+    assert q.free_from_rest < 0.1 and q.max_motor_change_deg < 10  # measured 0.006 rad and 6.2 deg
