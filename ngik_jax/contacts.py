@@ -99,6 +99,13 @@ iterations at most in the tests), ``curved`` when one is a cylinder or an
 ellipsoid (the error falls by a roughly constant factor each iteration; at 16,
 below 0.03 mm in the tests)."""
 
+MESH_CUBE_SIDE = 4
+"""Cells per side of each cube face in the meshes' tables of support candidates
+(:func:`ngik_jax.convex.support_cells`; 0: no table, every hull vertex is
+compared). The widest cell sets the cost; on dm_control's Jaco arm it holds
+the ring of a flat end face (some 50 vertices) whatever the side, and 4 keeps
+the tables small."""
+
 # Pairs of a kind are padded to a multiple of this (repeating the kind's first
 # pair), so that XLA's CPU loops over the pair axis have no scalar remainder.
 # The ellipsoid kinds are not padded: a padded pair costs as much as a real
@@ -169,7 +176,7 @@ def pair_kind(ta: int, tb: int) -> str | None:
     return _classify(ta, tb)[0]
 
 
-def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict) -> dict:
+def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict, cells: dict) -> dict:
     size = m.geom_size[geoms]
     if shape == "segment":
         return {"h": size[:, 1].astype(np.float32)}
@@ -181,7 +188,24 @@ def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict)
         verts = [hulls.setdefault(int(g), convex.hull_vertices(m, int(g))) for g in geoms]
         nv = max(len(v) for v in verts)
         pad = np.stack([np.concatenate([v, np.repeat(v[:1], nv - len(v), 0)]) for v in verts])
-        return {"verts": tuple(pad[:, :, i].astype(np.float32) for i in range(3))}
+        out = {"verts": tuple(pad[:, :, i].astype(np.float32) for i in range(3))}
+        n_side = MESH_CUBE_SIDE
+        if n_side:  # the support candidates by cube-map cell, one table row of `width` per cell
+            lists = [cells.setdefault((int(g), n_side), convex.support_cells(v, n_side)) for g, v in zip(geoms, verts)]
+            width = max(len(c) for cl in lists for c in cl)
+            first, base, rows = {}, [], []
+            for g, v, cl in zip(geoms, verts, lists):
+                if int(g) not in first:  # each mesh geom once in the table
+                    first[int(g)] = sum(len(r) for r in rows)
+                    rows.append(np.concatenate([v[c + [c[0]] * (width - len(c))] for c in cl]))
+                base.append(first[int(g)])
+            tab = np.concatenate(rows)
+            out.update(
+                cells=(n_side, width),
+                base=np.asarray(base, np.int32),
+                table=tuple(tab[:, i].astype(np.float32) for i in range(3)),
+            )
+        return out
     return {}
 
 
@@ -210,6 +234,7 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
         groups.setdefault(kind, []).append((i, a, b))
     kinds = {}
     hulls: dict[int, np.ndarray] = {}
+    cells: dict[tuple[int, int], list] = {}
     for k, rows in groups.items():
         if not rows:
             continue
@@ -229,14 +254,14 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
         )
         if k.startswith(("gjk_", "plane_")) or k in _ELL_KINDS:
             sa = _SHAPE[ta]
-            kinds[k].update(shape_a=sa, pa=_shape_params(m, ga, sa, hulls))
+            kinds[k].update(shape_a=sa, pa=_shape_params(m, ga, sa, hulls, cells))
             if k in _ELL_KINDS:
-                kinds[k].update(shape_b="ellipsoid", pb=_shape_params(m, gb, "ellipsoid", hulls))
+                kinds[k].update(shape_b="ellipsoid", pb=_shape_params(m, gb, "ellipsoid", hulls, cells))
             elif k.startswith("gjk_"):
                 sb = _SHAPE[tb]
                 kinds[k].update(
                     shape_b=sb,
-                    pb=_shape_params(m, gb, sb, hulls),
+                    pb=_shape_params(m, gb, sb, hulls, cells),
                     iters=GJK_ITERATIONS["curved" if {sa, sb} & set(_CURVED) else "flat"],
                 )
     order = np.concatenate([g["idx"] for g in kinds.values()]) if kinds else np.zeros(0, np.int32)

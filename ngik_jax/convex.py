@@ -53,6 +53,7 @@ __all__ = [
     "point_ellipsoid",
     "segment_ellipsoid",
     "support",
+    "support_cells",
 ]
 
 SHAPES = ("point", "segment", "box", "cylinder", "ellipsoid", "mesh")
@@ -82,7 +83,14 @@ def support(shape: str, p: dict, u, cst, nb: int):
       shape: one of :data:`SHAPES`.
       p: the shape's host constants: ``h`` (segment, cylinder), ``size`` ((n, 3):
         box half sizes, ellipsoid semi-axes), ``r`` (cylinder), ``verts`` (mesh:
-        three (n, V) arrays, the hull vertices, padded by repetition).
+        three (n, V) arrays, the hull vertices, padded by repetition) and,
+        optionally, the mesh's cube-map table of support candidates
+        (:func:`support_cells`): ``cells`` (``(n_side, width)``), ``table``
+        (three flat arrays of the candidates' coordinates, ``width`` per
+        cell, ``6 n_side^2`` cells per mesh) and ``base`` ((n,) int32: each
+        pair's mesh's first row in it). With the table only a cell's
+        candidates are compared (some 50 on dm_control's Jaco arm, against
+        its 130 to 230 hull vertices), without it every hull vertex.
       u: the direction, three arrays (n, *batch).
       cst: shapes an (n,) host constant to broadcast against (n, *batch).
       nb: the number of batch axes.
@@ -111,15 +119,129 @@ def support(shape: str, p: dict, u, cst, nb: int):
         inv = jnp.where(ok, 1.0 / jnp.sqrt(jnp.where(ok, n2, 1.0)), 0.0)
         return tuple(qi * inv for qi in q)
     if shape == "mesh":
-        # the vertex with the largest u . v (the mean of ties: also a support point)
+        if "cells" in p:
+            return _mesh_support_cells(p, u, nb)
+        # the vertex with the largest u . v (the first of ties), read back by its index
         vs = [c.reshape(c.shape + (1,) * nb) for c in p["verts"]]  # (n, V, 1, ...)
         ue = [x[:, None] for x in u]  # (n, 1, *batch)
         dots = vs[0] * ue[0] + vs[1] * ue[1] + vs[2] * ue[2]
-        best = jnp.max(dots, axis=1, keepdims=True)
-        w = (dots >= best).astype(u[0].dtype)
-        inv = 1.0 / jnp.sum(w, axis=1)
-        return tuple(jnp.sum(w * v, axis=1) * inv for v in vs)
+        n, nv = p["verts"][0].shape
+        row = np.arange(n, dtype=np.int32) * nv
+        idx = jnp.argmax(dots, axis=1).astype(jnp.int32) + row.reshape(row.shape + (1,) * nb)
+        return tuple(jnp.asarray(c.reshape(-1)).at[idx].get(mode="promise_in_bounds") for c in p["verts"])
     raise ValueError(f"unknown shape {shape!r}")
+
+
+def _cube_cell(u, n_side: int):
+    """The cube-map cell of direction ``u``: ``(face * n + i) * n + j`` (int32 arrays).
+
+    The face is the axis of ``u``'s largest component and its sign (``2 k`` for
+    +k, ``2 k + 1`` for -k); ``(s, t)`` in ``[-1, 1]^2`` are the two other
+    components (in increasing axis order) over that largest one, and ``(i, j)``
+    their cells in an ``n x n`` grid. The zero vector gets a cell of the +x
+    face (every point of a shape is a support point along it).
+    """
+    ax = [jnp.abs(x) for x in u]
+    k0 = (ax[0] >= ax[1]) & (ax[0] >= ax[2])
+    k1 = ~k0 & (ax[1] >= ax[2])
+    big = jnp.where(k0, ax[0], jnp.where(k1, ax[1], ax[2]))
+    neg = jnp.where(k0, u[0], jnp.where(k1, u[1], u[2])) < 0.0
+    inv = 1.0 / jnp.where(big > 0.0, big, 1.0)
+    s = jnp.where(k0, u[1], u[0]) * inv
+    t = jnp.where(k0 | k1, u[2], u[1]) * inv
+    half = 0.5 * n_side
+    i = jnp.clip(jnp.floor((s + 1.0) * half), 0, n_side - 1).astype(jnp.int32)
+    j = jnp.clip(jnp.floor((t + 1.0) * half), 0, n_side - 1).astype(jnp.int32)
+    face = 2 * jnp.where(k0, 0, jnp.where(k1, 1, 2)) + neg.astype(jnp.int32)
+    return (face * n_side + i) * n_side + j
+
+
+def _mesh_support_cells(p: dict, u, nb: int):
+    """A mesh's support point from its cube-map table (see :func:`support_cells`).
+
+    The direction's cell gives the start of its row of candidates in the
+    table; the candidates are gathered, the largest ``u . v`` picked (the
+    first of ties) and its point read back by its index.
+    """
+    n_side, width = p["cells"]
+    cell = _cube_cell(u, n_side)
+    base = p["base"].reshape(p["base"].shape + (1,) * nb)
+    idx = (base + cell * width)[:, None] + jnp.arange(width, dtype=jnp.int32).reshape((1, width) + (1,) * nb)
+    table = [jnp.asarray(c) for c in p["table"]]
+    vs = [c.at[idx].get(mode="promise_in_bounds") for c in table]  # (n, C, *batch)
+    ue = [x[:, None] for x in u]
+    dots = vs[0] * ue[0] + vs[1] * ue[1] + vs[2] * ue[2]
+    k = jnp.argmax(dots, axis=1).astype(jnp.int32)[:, None]
+    best = jnp.take_along_axis(idx, k, axis=1)[:, 0]
+    return tuple(c.at[best].get(mode="promise_in_bounds") for c in table)
+
+
+def _clip_polygon(poly, a, b, c, tol):
+    """The part of a convex polygon (list of (s, t)) where ``a + b s + c t >= -tol``."""
+    out = []
+    for k in range(len(poly)):
+        p, q = poly[k], poly[(k + 1) % len(poly)]
+        fp, fq = a + b * p[0] + c * p[1], a + b * q[0] + c * q[1]
+        if fp >= -tol:
+            out.append(p)
+        if (fp >= -tol) != (fq >= -tol):
+            x = (-tol - fp) / (fq - fp)
+            out.append((p[0] + x * (q[0] - p[0]), p[1] + x * (q[1] - p[1])))
+    return out
+
+
+def support_cells(verts: np.ndarray, n_side: int, margin: float = 1e-4) -> list[list[int]]:
+    """A cube map of a convex polytope's support vertices: for each cell, every vertex that is the support there.
+
+    The directions are split as :func:`_cube_cell` does (6 faces of ``n_side x
+    n_side`` cells); a vertex ``v`` is the support along ``u`` exactly when
+    ``u . (v - w) >= 0`` for its neighbours ``w`` on the hull, a convex cone
+    (its normal cone). On each cube face that cone is a convex polygon in
+    ``(s, t)``, clipped from the face's square by those half-planes; the
+    vertex is listed in every cell its bounding box, grown by ``margin``,
+    touches. Each list is thus a superset of the vertices that are the
+    support somewhere in the cell (or within ``margin`` of it, which covers
+    the rounding of the cell index), so the largest ``u . v`` over a cell's
+    list is the support: exact, not an approximation.
+
+    Args:
+      verts: (V, 3) the points (their convex hull is the polytope).
+      n_side: cells per face side.
+
+    Returns:
+      ``6 n_side^2`` lists of vertex indices, by cell.
+    """
+    from scipy.spatial import ConvexHull
+
+    verts = np.asarray(verts, np.float64)
+    hull = ConvexHull(verts)
+    nbrs: dict[int, set] = {int(v): set() for v in hull.vertices}
+    for tri in hull.simplices:
+        for v in tri:
+            nbrs[int(v)].update(int(w) for w in tri if w != v)
+    cells: list[set] = [set() for _ in range(6 * n_side * n_side)]
+    square = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+    for v, ws in nbrs.items():
+        D = verts[v] - verts[sorted(ws)]
+        tol = 1e-9 * np.linalg.norm(D, axis=1)
+        for k in range(3):
+            a_, b_ = [x for x in range(3) if x != k]
+            for neg, sg in enumerate((1.0, -1.0)):
+                poly = square
+                for d, e in zip(D, tol):
+                    poly = _clip_polygon(poly, sg * d[k], d[a_], d[b_], e)
+                    if not poly:
+                        break
+                if not poly:
+                    continue
+                P = np.asarray(poly)
+                lo = np.clip(np.floor((P.min(0) - margin + 1.0) * n_side / 2), 0, n_side - 1).astype(int)
+                hi = np.clip(np.floor((P.max(0) + margin + 1.0) * n_side / 2), 0, n_side - 1).astype(int)
+                f = 2 * k + neg
+                for i in range(lo[0], hi[0] + 1):
+                    for j in range(lo[1], hi[1] + 1):
+                        cells[(f * n_side + i) * n_side + j].add(v)
+    return [sorted(c) for c in cells]
 
 
 def _closest_on_segment(a, b):

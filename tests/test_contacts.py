@@ -326,3 +326,91 @@ def test_ellipsoid_distances_follow_rotations(convex_geoms):
     fd = (out[: len(steps)] - out[len(steps) :]) / (2 * eps)
     assert np.abs(J).max() > 0.01  # the orientations matter
     np.testing.assert_allclose(fd.T, J, atol=3e-3)
+
+
+def _prism_xml(n=48, tilt=0.02):
+    """A mesh with flat faces of many vertices: two 48-gon rings (a can), its axis tilted off z."""
+    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([0.04 * np.cos(ang), 0.03 * np.sin(ang), np.zeros(n)], 1)
+    pts = np.concatenate([ring + (0, 0, -0.05), ring + (0.01, 0, 0.06), [(0.0, 0.0, 0.08)]])
+    pts = pts @ Rotation.from_rotvec((tilt, 0.5 * tilt, 0.0)).as_matrix().T
+    verts = "  ".join(" ".join(f"{x:.6f}" for x in p) for p in pts)
+    return f"""
+<mujoco>
+  <asset><mesh name="can" vertex="{verts}"/></asset>
+  <worldbody>
+    <geom name="can1" type="mesh" mesh="can"/>
+    <geom name="can2" type="mesh" mesh="can"/>
+    <geom name="rock" type="mesh" mesh="rock"/>
+    <geom name="lmesh" type="mesh" mesh="ell"/>
+  </worldbody>
+</mujoco>
+""".replace("<asset>", CONVEX_XML[CONVEX_XML.index("<asset>") : CONVEX_XML.index("</asset>")])
+
+
+def test_mesh_support_tables_are_exact():
+    """The cube-map tables' support equals the largest u . v over all hull vertices, cell borders included."""
+    from ngik_jax import contacts, convex
+
+    assert contacts.MESH_CUBE_SIDE > 0
+    m = mujoco.MjModel.from_xml_string(_prism_xml())
+    g1, g2 = np.array([0, 2], np.int32), np.array([1, 3], np.int32)
+    kind = build_pair_table(m, g1, g2).kinds["gjk_mesh_mesh"]
+    p, rows = kind["pa"], kind["idx"]  # (the rows past the two pairs repeat the first)
+    n_side, width = p["cells"]
+    verts = np.stack(p["verts"], -1).astype(np.float64)[:2]  # (2, V, 3)
+    assert width < verts.shape[1]  # fewer candidates than vertices: the table is what is compared
+    rng = np.random.default_rng(4)
+    # random directions, the hull's face normals (ties), and directions on and beside cell borders
+    dirs = [rng.normal(size=(2, 3000, 3))]
+    from scipy.spatial import ConvexHull
+
+    normals = [ConvexHull(v).equations[:, :3] for v in verts]
+    k = min(len(x) for x in normals)
+    dirs.append(np.stack([x[:k] for x in normals]))
+    grid = -1.0 + 2.0 * np.arange(n_side + 1) / n_side
+    s = rng.choice(grid, (2, 2000)) + rng.choice([0.0, 1e-7, -1e-7], (2, 2000))
+    t = rng.uniform(-1, 1, (2, 2000))
+    face = np.stack([np.ones_like(s), s, t], -1) * rng.choice([1.0, -1.0], (2, 2000, 1))
+    dirs.append(np.stack([np.roll(face[i], rng.integers(3), axis=-1) for i in range(2)]))
+    u = np.concatenate(dirs, 1)  # (2, n_dir, 3)
+    fn = jax.jit(lambda u: convex.support("mesh", p, tuple(u[..., i] for i in range(3)), lambda c: c[:, None], 1))
+    got = np.stack(fn(jnp.asarray(u[rows], jnp.float32)), -1).astype(np.float64)[:2]
+    best = np.max(np.einsum("pdk,pvk->pdv", u, verts), axis=2)
+    ours = np.einsum("pdk,pdk->pd", u, got)
+    scale = np.linalg.norm(u, axis=2) * np.abs(verts).max()
+    assert np.all(best - ours <= 1e-6 * scale), np.max((best - ours) / scale)
+    # and every returned point is a hull vertex
+    assert np.all(np.min(np.linalg.norm(got[:, :, None] - verts[:, None].astype(np.float32), axis=3), axis=2) < 1e-7)
+
+
+def test_mesh_arm_against_mj_geomDistance():
+    """dm_control's Kinova Jaco arm (mesh links, cylinder rings) on random postures, against C MuJoCo's GJK."""
+    dm_control = pytest.importorskip("dm_control")
+    import os
+
+    path = os.path.join(os.path.dirname(dm_control.__file__), "third_party", "kinova", "jaco_arm.xml")
+    robot = nj.load_robot(path)
+    table = build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2)
+    assert all("cells" in g["pb"] for k, g in table.kinds.items() if k.endswith("_mesh"))
+    # the model turns MuJoCo's native convex collision off (mjDSBL_NATIVECCD); the
+    # older MPR code then answers, centimetres off for separated meshes: the oracle
+    # is the native GJK, on a copy of the model
+    m = mujoco.MjModel.from_xml_path(path)
+    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+    d = mujoco.MjData(m)
+    Q = robot.random_postures(np.random.default_rng(2), 12)
+    P = nj.make_forward(robot)(jnp.asarray(Q, jnp.float32), nj.default_world(robot))
+    n_sep = 0
+    for i, q in enumerate(Q):
+        d.qpos[:] = robot.qpos(q)
+        mujoco.mj_kinematics(m, d)
+        for j, (a, b) in enumerate(zip(robot.pairs.geom1, robot.pairs.geom2)):
+            ref = min(mujoco.mj_geomDistance(m, d, a, b, 1.0, None), 1.0)
+            ours = float(P.contact_dist[i, j])
+            if ref >= 0:
+                n_sep += 1
+                assert ours == pytest.approx(ref, abs=1e-4), (i, m.geom(a).name, m.geom(b).name)
+            else:
+                assert ours < 0, (i, m.geom(a).name, m.geom(b).name, ref)
+    assert n_sep > 12 * 30
