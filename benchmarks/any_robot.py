@@ -9,7 +9,8 @@ Measures, in one run on the machine at hand:
   the motors can change, a four-term cost) at the given batch sizes; the
   first solve with the compile included, in a fresh process with JAX's
   persistent compilation cache off (``cold``); and a 60-node (x, z) reach map
-  of the right hand, grown after a warm-up map of one round (``warm``).
+  of the right hand, grown by a grower that has grown one map already (of
+  another seed: ``warm``, nothing left to compile).
 * dm_control's Kinova Jaco arm (``third_party/kinova/jaco_arm.xml``: mesh
   links, cylinder rings) against the same arm with every mesh replaced by a
   capsule fitted to its convex hull: full-cost postures/s of both, timed
@@ -240,7 +241,7 @@ def bench_cold_solve() -> dict:
 def bench_map(nodes: int = 60) -> dict:
     import ngik_jax as nj
     import roadmap
-    from roadmap.grower import GrowSettings
+    from roadmap.grower import Grower, GrowSettings
 
     robot = cmu_humanoid()
     cost = nj.compose(home=nj.costs.home_posture(robot, weight=20.0), collision=nj.costs.collision(robot))
@@ -248,15 +249,23 @@ def bench_map(nodes: int = 60) -> dict:
     spec = roadmap.MapSpec("rhand_xz", robot, cost, task, CMU_MAP_BOX[0], CMU_MAP_BOX[1], 0.06)
     # the CPU preset: budgets that fit the Newton polish (640 evaluations no longer do)
     settings = GrowSettings.preset("cpu", max_nodes=nodes, connect_k=6)
+    # One grower for both maps: ``roadmap.grow`` makes a new one (a new solver,
+    # new jitted functions) at every call, and with JAX's persistent cache off
+    # each call compiles again. The warm-up is a whole map of another seed, so
+    # that the edge checker compiles too (a map of one round has one node and
+    # no edges to check).
+    grower = Grower(spec, settings)
     t = time.perf_counter()
-    roadmap.grow(spec, GrowSettings(**{**settings.__dict__, "max_rounds": 1}), seed=1)  # compiles
+    grower.grow(seed=1)  # compiles
     warm_up = time.perf_counter() - t
     t = time.perf_counter()
-    rm, stats = roadmap.grow(spec, settings, seed=0)
+    rm, stats = grower.grow(seed=0)
     grow_s = time.perf_counter() - t
     print(
         f"humanoid_CMU (x, z) map: {stats.nodes} nodes, {rm.num_edges} edges, coverage "
-        f"{stats.coverage:.0%} in {grow_s:.1f} s warm (warm-up {warm_up:.1f} s)",
+        f"{stats.coverage:.0%} in {grow_s:.1f} s warm (solves {stats.solve_s:.1f} s, {stats.solves} of them, "
+        f"{stats.evals} evaluations; edges {stats.connect_s:.1f} s); the first map, compile included, "
+        f"{warm_up:.1f} s",
         flush=True,
     )
     return dict(
@@ -264,6 +273,10 @@ def bench_map(nodes: int = 60) -> dict:
         edges=int(rm.num_edges),
         coverage=stats.coverage,
         grow_s=grow_s,
+        solve_s=stats.solve_s,
+        connect_s=stats.connect_s,
+        solves=stats.solves,
+        evals=stats.evals,
         warm_up_s=warm_up,
         rounds=stats.rounds,
         stop=stats.stop_reason,
