@@ -23,7 +23,9 @@ Shapes (in the geom's own frame, MuJoCo's sizes):
 * ``cylinder``: radius ``r``, half height ``h`` along ``z``;
 * ``ellipsoid``: semi-axes ``(a, b, c)``;
 * ``mesh``: a convex mesh, by the vertices of its convex hull -- what MuJoCo
-  collides (non-convex meshes are replaced by their hulls, there as here).
+  collides (non-convex meshes are replaced by their hulls, there as here);
+  its support compares only the candidates of the direction's cell in a cube
+  map of the hull's normal cones (:func:`support_cells`), exactly.
 
 GJK keeps a simplex of at most three points of the Minkowski difference
 ``D = A - B`` and its point ``v`` closest to the origin; each iteration adds
