@@ -172,7 +172,8 @@ class Solver:
         :func:`jax.distributed.initialize`), a count, a list of devices or a
         one-axis mesh (see :mod:`ngik_jax.sharding`). A batch is split along
         its problem axis (padded to a multiple of the device count); the
-        results do not depend on the number of devices.
+        results do not depend on the number of devices beyond rounding
+        (``docs/scaling.md``).
       polish: gradient polish of the search's best posture (see
         :mod:`ngik_jax.polish`): ``"none"`` (the default: the search alone,
         exactly as without this setting), ``"newton"`` (damped Newton that
