@@ -242,7 +242,8 @@ def bench_cold_solve() -> dict:
 def bench_map(nodes: int = 60) -> dict:
     import ngik_jax as nj
     import roadmap
-    from roadmap.grower import Grower, GrowSettings
+    from roadmap.grower import Grower
+    from roadmap.settings import GrowSettings
 
     robot = cmu_humanoid()
     cost = nj.compose(home=nj.costs.home_posture(robot, weight=20.0), collision=nj.costs.collision(robot))

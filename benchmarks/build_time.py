@@ -27,8 +27,9 @@ import jax
 import numpy as np
 
 from roadmap import maps
-from roadmap.grower import Grower, GrowSettings
+from roadmap.grower import Grower
 from roadmap.planner import Planner
+from roadmap.settings import GrowSettings
 
 
 def build(spec, args, max_nodes: int) -> tuple:

@@ -53,7 +53,8 @@ if str(ROOT) not in sys.path:
 import ngik_jax as nj  # noqa: E402
 from benchmarks.throughput import full_cost  # noqa: E402
 from roadmap import maps  # noqa: E402
-from roadmap.grower import Grower, GrowSettings  # noqa: E402
+from roadmap.grower import Grower  # noqa: E402
+from roadmap.settings import GrowSettings  # noqa: E402
 
 
 def throughput(robot, cost, k: int, batch: int, repeats: int) -> dict:

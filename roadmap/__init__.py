@@ -31,6 +31,8 @@ _SUBMODULES = frozenset(
         "predict",
         "quality",
         "render",
+        "settings",
+        "spec",
         "spec_file",
         "trajectory",
         "world_keys",
@@ -47,12 +49,12 @@ _NAMES = {
     "EdgeOk": "graph",
     "Roadmap": "graph",
     "RoadmapMeta": "graph",
-    "GrowSettings": "grower",
+    "GrowSettings": "settings",
     "Grower": "grower",
-    "GrowStats": "grower",
-    "MapSpec": "grower",
+    "GrowStats": "settings",
+    "MapSpec": "spec",
     "grow": "grower",
-    "map_building_term": "grower",
+    "map_building_term": "spec",
     "CHECKPOINT_VERSION": "io",
     "load": "io",
     "load_checkpoint": "io",
@@ -86,14 +88,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from . import maps, render
     from .checker import EdgeChecker, segment_points, world_key
     from .graph import CROSS, SCHEMA_VERSION, EdgeOk, Roadmap, RoadmapMeta
-    from .grower import (
-        Grower,
-        GrowSettings,
-        GrowStats,
-        MapSpec,
-        grow,
-        map_building_term,
-    )
+    from .grower import Grower, grow
     from .io import (
         CHECKPOINT_VERSION,
         load,
@@ -108,6 +103,8 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .planner import EdgeCheckFn, Plan, Planner, PlanStats
     from .quality import MapQuality, PlanQuality, map_quality, plan_quality
     from .render import animate, plot_map, render_postures
+    from .settings import GrowSettings, GrowStats
+    from .spec import MapSpec, map_building_term
     from .trajectory import densify, time_parameterize
     from .world_keys import world_key_from_arrays
 

@@ -326,7 +326,7 @@ def _with_bar(check, checker, progress: bool, desc: str):
 
 def grow_settings(nodes: int, *, preset: str = "cpu", time_budget_s: float | None = None):
     """The grow settings the command line uses: :meth:`GrowSettings.preset
-    <roadmap.grower.GrowSettings.preset>` with the node budget (edges are
+    <roadmap.settings.GrowSettings.preset>` with the node budget (edges are
     joined by the CLI, with a progress bar).
 
     Args:
@@ -335,9 +335,9 @@ def grow_settings(nodes: int, *, preset: str = "cpu", time_budget_s: float | Non
       time_budget_s: stop growing after this long (seconds), or None.
 
     Returns:
-      A :class:`~roadmap.grower.GrowSettings`.
+      A :class:`~roadmap.settings.GrowSettings`.
     """
-    from roadmap.grower import GrowSettings
+    from roadmap.settings import GrowSettings
 
     return GrowSettings.preset(preset, max_nodes=int(nodes), connect_k=0, time_budget_s=time_budget_s)
 

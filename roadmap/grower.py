@@ -6,7 +6,7 @@ task space (the values ``t = g(q)`` of a task function, e.g. the left palm's
 position) with postures that each minimise the map's cost ``h``, about
 ``d`` apart in task space. The map grows from its nodes: each round picks
 start nodes, and for each one NGIK minimises ``h`` plus a *map-building term*
-(:func:`map_building_term`) whose minimum lies at distance ``d`` from the
+(:func:`~roadmap.spec.map_building_term`) whose minimum lies at distance ``d`` from the
 start node's nearest neighbours in task space, starting from the start node's
 posture. A result becomes a node when its task point lies inside the bounds,
 away from every node already in the map, and it satisfies every hard
@@ -26,14 +26,17 @@ A build is deterministic for a seed (round ``r`` draws from
 resumable: with a checkpoint path the map so far and the round index are
 written atomically every round, and ``resume=True`` continues from there to
 the same map an uninterrupted run gives.
+
+What to grow is a :class:`~roadmap.spec.MapSpec`, how to grow it a
+:class:`~roadmap.settings.GrowSettings`; this module holds the
+:class:`Grower` that runs the rounds, its start selection and coverage
+probes, and the interruption handling of :func:`grow`.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
-import json
 import os
 import signal
 import threading
@@ -41,7 +44,6 @@ import time
 import weakref
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from typing import Any, Self
 
 import jax
@@ -50,17 +52,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ngik_jax import checks
-from ngik_jax.costs import Cost, Term, compose
+from ngik_jax.costs import compose
 from ngik_jax.errors import InvalidParameterError, RoadmapFileError, ShapeError
 from ngik_jax.kinematics import forward
 from ngik_jax.optimizers import make_optimizer
-from ngik_jax.optimizers.driver import _MAX_EVALS
 from ngik_jax.solver import Problem, Solver
-from ngik_jax.tasks import TaskFn
-from ngik_jax.world import World, default_world
+from ngik_jax.world import default_world
 
 from .checker import EdgeChecker
-from .graph import MAX_COUNT, TASK_BOUND, Roadmap, check_model
+from .graph import Roadmap, check_model
 from .io import (
     check_counter,
     check_json_record,
@@ -71,311 +71,17 @@ from .io import (
     save_checkpoint,
 )
 from .predict import extrapolate_postures, free_spots, lattice_targets
+from .settings import _STOP_FIELDS, MAX_NEIGHBOURS, GrowSettings, GrowStats
+from .spec import _BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
 
 __all__ = [
-    "BUILD_TERM",
-    "MAX_NEIGHBOURS",
     "GrowInterrupted",
-    "GrowSettings",
-    "GrowStats",
     "Grower",
-    "MapSpec",
     "grow",
-    "map_building_params",
-    "map_building_term",
     "probe_points",
     "select_starts",
     "selection_weights",
 ]
-
-BUILD_TERM = "map_build"
-"""Name of the map-building term in the grower's cost."""
-
-_BOX_INSET = 0.05  # the map-building term's box is the map's, this many spacings inside
-_BOX_WEIGHT = 100.0  # the map-building term's stay-in-the-box part: (0.1 d outside) ~ (d off the spacing)
-MAX_NEIGHBOURS = 4096
-"""Most neighbours a setting may ask for (``k``, ``k_repel``, ``connect_k``):
-every solve of a round carries ``k + k_repel`` neighbour slots, and every
-node's edge search ``connect_k`` candidates."""
-_STOP_FIELDS = ("target_coverage", "max_nodes", "max_rounds", "patience_rounds", "time_budget_s")
-_EDGE_FIELDS = ("connect_k", "connect_radius", "connect_max_length", "edge_step")
-
-
-# --------------------------------------------------------------------------- #
-# What to grow.
-# --------------------------------------------------------------------------- #
-
-
-@dataclass(frozen=True, eq=False)
-class MapSpec:
-    """One map to grow: the robot, its cost, the task function and the task-space box.
-
-    Attributes:
-      name: the map's name in the roadmap.
-      robot: the :class:`~ngik_jax.Robot` (its scene holds the world objects).
-      cost: ``h``, the composed :class:`~ngik_jax.Cost` every node minimises.
-      task: ``g``, the :class:`~ngik_jax.TaskFn` (dimension m).
-      lower, upper: (m,) the task-space box to cover.
-      spacing: ``d``, the node spacing in task space (units of the task).
-      smoothness: ``c``, weight of ``|q - q_start|`` (rad) in the map-building term.
-      build_weight: weight of the map-building term against ``h``.
-      world: the world the map is built in; default the model's.
-      start: (n_motors,) posture the first solves start from; default ``robot.home``.
-      scene: name of the robot's scene (informative).
-      description: one line about the map.
-      check_pairs: the edge checker also requires every declared contact pair
-        to be free (turn off when ``h``'s collision term ignores a held object).
-      free_motors: names of the motors no term of ``h`` but the home posture
-        needs (e.g. the idle arm of a one-hand map); recorded with the map so
-        that :func:`~roadmap.map_quality` reports how far they stray from
-        the robot's home.
-    """
-
-    name: str
-    robot: Any
-    cost: Cost
-    task: TaskFn
-    lower: Any
-    upper: Any
-    spacing: float
-    smoothness: float = 0.3
-    build_weight: float = 1.0
-    world: World | None = None
-    start: Any = None
-    scene: str = ""
-    description: str = ""
-    check_pairs: bool = True
-    free_motors: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise InvalidParameterError(f"map name must be a non-empty str, got {self.name!r}")
-        checks.check_robot(self.robot)
-        if not isinstance(self.cost, Cost):
-            raise InvalidParameterError(f"cost must be a ngik_jax.Cost, got {type(self.cost).__name__}")
-        if BUILD_TERM in self.cost.names:
-            raise InvalidParameterError(f"the term name {BUILD_TERM!r} is reserved for the map-building term")
-        if not isinstance(self.task, TaskFn):
-            raise InvalidParameterError(f"task must be a ngik_jax.TaskFn, got {type(self.task).__name__}")
-        m = self.task.dim
-        lo, hi = _vec(self.lower, m, "lower bounds"), _vec(self.upper, m, "upper bounds")
-        if np.any(lo >= hi):
-            raise InvalidParameterError(f"every lower bound must be < its upper bound, got {lo} and {hi}")
-        object.__setattr__(self, "lower", lo)
-        object.__setattr__(self, "upper", hi)
-        for what in ("spacing", "build_weight"):
-            object.__setattr__(self, what, checks.check_float(getattr(self, what), what, positive=True, float32=True))
-        object.__setattr__(
-            self, "smoothness", checks.check_float(self.smoothness, "smoothness", minimum=0.0, float32=True)
-        )
-        if self.world is not None:
-            checks.check_world(self.robot, self.world, "world")
-        start = self.robot.home if self.start is None else self.start
-        object.__setattr__(self, "start", self.robot.check_posture(start, batch=False).astype(np.float64))
-        checks.check_str(self.scene, "scene", nonempty=False)
-        checks.check_str(self.description, "description", nonempty=False)
-        object.__setattr__(self, "check_pairs", checks.check_bool(self.check_pairs, "check_pairs"))
-        if isinstance(self.free_motors, str):
-            free = (self.free_motors,)
-        elif isinstance(self.free_motors, list | tuple) and all(isinstance(m, str) for m in self.free_motors):
-            free = tuple(self.free_motors)
-        else:
-            raise InvalidParameterError(
-                f"free_motors must be a motor name or a list of them, got {self.free_motors!r}"[:200]
-            )
-        for m in free:
-            self.robot.motor(m)  # raises UnknownNameError naming the motor
-        object.__setattr__(self, "free_motors", free)
-
-    @property
-    def task_dim(self) -> int:
-        """m, the task-space dimension."""
-        return self.task.dim
-
-    def describe(self) -> dict[str, Any]:
-        """The JSON-able description stored with the roadmap's map."""
-        return {
-            "task": dict(
-                self.task.spec, labels=list(self.task.labels), lower=self.lower.tolist(), upper=self.upper.tolist()
-            ),
-            "cost": self.cost.describe(),
-            "smoothness": float(self.smoothness),
-            "build_weight": float(self.build_weight),
-            "scene": self.scene,
-            "description": self.description,
-            "free_motors": list(self.free_motors),
-            "rest": np.asarray(self.robot.home, np.float64).tolist(),
-        }
-
-
-def _vec(x: Any, m: int, what: str) -> np.ndarray:
-    a = checks.check_array(x, what, (m,))
-    if np.any(np.abs(a) > TASK_BOUND):
-        raise InvalidParameterError(f"{what} hold a coordinate beyond the task bound {TASK_BOUND:g}")
-    return a
-
-
-# --------------------------------------------------------------------------- #
-# The map-building term.
-# --------------------------------------------------------------------------- #
-
-
-def map_building_term(
-    task: TaskFn,
-    *,
-    k: int,
-    n_motors: int,
-    spacing: float,
-    smoothness: float,
-    lower: Any,
-    upper: Any,
-    k_repel: int = 0,
-    weight: float = 1.0,
-) -> Term:
-    """The cost term that places a new node at distance ``d`` from its neighbours.
-
-    For a task point ``t = g(q)``, neighbour task points ``t_i`` in ``k +
-    k_repel`` slots (the ``k`` nearest map nodes to the start node attract,
-    ``a_i = 1``; the next ``k_repel`` only repel, ``r_i = 1``; empty slots have
-    both 0), the postures ``q_i`` of the ``k`` attracting slots with their
-    smoothness weights ``s_i`` and the box ``[lower, upper]``::
-
-        sum_i a_i ((|t - t_i| - d) / d)^2                    construction
-        + sum_i r_i max(0, (d - |t - t_i|) / d)^2            keep d from the others
-        + 100 |max(0, lower - t) + max(0, t - upper)|^2 / d^2    stay in the box
-        + c sum_i s_i |q - q_i|                              smoothness (rad)
-
-    The smoothness part is the paper's "c times the sum over the m nearest
-    neighbours of |q - q'|": it keeps a new node's posture next to the
-    postures of the nodes it is placed among, so that neighbours in task space
-    are neighbours in joint space. A first solve, with no neighbours, puts its
-    start posture in slot 0 (:func:`map_building_params` does).
-
-    The paper writes the construction part ``{d - |t - t'|}``. Taken literally
-    that is unbounded below (it rewards running away from the map); as a
-    penalty with its minimum at ``d`` the squared form is the natural reading:
-    zero exactly at distance ``d``, smooth, symmetric about it, and divided by
-    ``d`` so it is dimensionless and weighs the same at any spacing. With
-    ``k = m`` neighbours its minima are the lattice points at distance ``d``
-    from all of them (the two apexes of an equilateral triangle in 2-D). One
-    of those is often taken already; the one-sided repel part (beyond the
-    paper, ``k_repel = 0`` switches it off) steers the solve to the free one.
-    The box part only pulls solves that start near the edge (or a first solve
-    whose optimum lies outside) back inside: zero within the bounds, as much as
-    missing the spacing by ``d`` at ``0.1 d`` outside.
-
-    Args:
-      task: the map's task function ``g`` (dimension m).
-      k: number of attracting neighbour slots (>= 1).
-      n_motors: size of a posture.
-      spacing: ``d`` (> 0).
-      smoothness: ``c`` (>= 0).
-      lower, upper: (m,) the task-space box.
-      k_repel: number of repelling-only neighbour slots (>= 0).
-      weight: the term's weight.
-
-    Returns:
-      A soft :class:`~ngik_jax.Term`; its params (a dict, see
-      :func:`map_building_params`) are per-problem data.
-    """
-    if not isinstance(task, TaskFn):
-        raise InvalidParameterError(f"task must be a ngik_jax.TaskFn, got {type(task).__name__}")
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise InvalidParameterError(f"k must be an integer >= 1, got {k!r}")
-    if isinstance(k_repel, bool) or not isinstance(k_repel, (int, np.integer)) or k_repel < 0:
-        raise InvalidParameterError(f"k_repel must be an integer >= 0, got {k_repel!r}")
-    slots = k + k_repel
-    params = map_building_params(
-        np.zeros((slots, task.dim)),
-        np.zeros(slots),
-        np.zeros(slots),
-        np.zeros(n_motors),
-        spacing,
-        smoothness,
-        lower,
-        upper,
-        q_neighbours=np.zeros((k, n_motors)),
-    )
-
-    def fn(poses, q, world, p):
-        t = task(poses, q, world)
-        dist = jnp.sqrt(jnp.sum((t - p["t"]) ** 2, axis=-1) + 1e-12)
-        attract = jnp.sum(p["attract"] * ((dist - p["d"]) / p["d"]) ** 2)
-        repel = jnp.sum(p["repel"] * jnp.maximum((p["d"] - dist) / p["d"], 0.0) ** 2)
-        out = jnp.maximum(p["lower"] - t, 0.0) + jnp.maximum(t - p["upper"], 0.0)
-        smooth = p["c"] * jnp.sum(p["s"] * jnp.sqrt(jnp.sum((q - p["qn"]) ** 2, axis=-1) + 1e-12))
-        return attract + repel + _BOX_WEIGHT * jnp.sum(out**2) / p["d"] ** 2 + smooth
-
-    return Term(
-        fn,
-        params,
-        float(weight),
-        spec={
-            "kind": "map_building",
-            "k": int(k),
-            "k_repel": int(k_repel),
-            "spacing": float(spacing),
-            "smoothness": float(smoothness),
-        },
-        differentiable=True,
-    )
-
-
-def map_building_params(
-    t_neighbours: Any,
-    attract: Any,
-    repel: Any,
-    q_start: Any,
-    spacing: float,
-    smoothness: float,
-    lower: Any,
-    upper: Any,
-    *,
-    q_neighbours: Any = None,
-    smooth: Any = None,
-) -> dict[str, np.ndarray]:
-    """Parameters of :func:`map_building_term` for one problem (NumPy float32).
-
-    Args:
-      t_neighbours: (K, m) task points in the neighbour slots.
-      attract: (K,) 1 where the slot attracts (construction part), else 0.
-      repel: (K,) 1 where the slot only repels, else 0.
-      q_start: (n_motors,) the start node's posture.
-      spacing: ``d``; smoothness: ``c``.
-      lower, upper: (m,) the task-space box.
-      q_neighbours: (k, n_motors) postures of the attracting slots (the
-        smoothness anchors); None: ``q_start`` alone (slot 0).
-      smooth: (k,) smoothness weights of those slots; None: 1 on slot 0 and
-        the other attracting slots, 0 on empty ones.
-
-    Returns:
-      ``{"t", "attract", "repel", "q0", "qn", "s", "d", "c", "lower", "upper"}``.
-    """
-    f = lambda x: np.asarray(x, np.float32)
-    q_start = f(q_start)
-    attract = f(attract)
-    if q_neighbours is None:
-        q_neighbours = q_start[None]
-    qn = f(q_neighbours)
-    if qn.ndim != 2 or qn.shape[1] != q_start.shape[-1]:
-        raise ShapeError(f"q_neighbours must be (k, {q_start.shape[-1]}), got {qn.shape}")
-    if smooth is None:
-        smooth = np.zeros(len(qn), np.float32)
-        smooth[0] = 1.0
-        smooth[1:] = attract[1 : len(qn)] if len(attract) >= len(qn) else 0.0
-    s = f(smooth)
-    return {
-        "t": f(t_neighbours),
-        "attract": attract,
-        "repel": f(repel),
-        "q0": q_start,
-        "qn": qn,
-        "s": s,
-        "d": f(spacing),
-        "c": f(smoothness),
-        "lower": f(lower),
-        "upper": f(upper),
-    }
 
 
 # --------------------------------------------------------------------------- #
@@ -436,230 +142,6 @@ def probe_points(lower: np.ndarray, upper: np.ndarray, spacing: float, max_point
         return lower + rng.random((max_points, len(lower))) * (upper - lower)
     axes = [np.linspace(lo, hi, c) for lo, hi, c in zip(lower, upper, counts)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(lower))
-
-
-# --------------------------------------------------------------------------- #
-# Settings and statistics.
-# --------------------------------------------------------------------------- #
-
-
-@dataclass(frozen=True)
-class GrowSettings:
-    """How to grow a map.
-
-    Solver (per problem):
-      problems_per_round: solves per round, all in one device batch (fixed: no recompile).
-      popsize: xNES population.
-      max_evals: evaluation budget per solve, search and polish together
-        (the polish's worst case is ``polish_steps`` times two populations,
-        three where the population is smaller than the motor count + 1).
-      patience_evals: stop a solve after this many evaluations without improvement.
-      sigma0: xNES initial step size (rad) of the first solves, which start
-        from the spec's start posture with no node near (the paper: 0.4, a
-        global search; 0.1 finds the node nearest the start posture, which
-        the rest of the map then continues).
-      node_sigma0: xNES initial step size (rad) of the solves that start from
-        a map node: a new node lies a spacing away, a small step in joint
-        space, so the search starts local; None: ``sigma0`` (the paper).
-      eta_sigma, eta_B: xNES learning rates; 0.15 suits large populations far
-        better than the published (9 + 3 ln d) / (5 d sqrt d) = 0.0153 at d = 41.
-      noise_std: robustness noise (rad) on evaluated postures.
-      polish, polish_steps, polish_gradient: the solver's polish of each
-        solve's best posture (see :class:`~ngik_jax.Solver`): it converges
-        what the search leaves loose, above all the motors the task does
-        not use, which is what makes neighbouring nodes neighbouring
-        postures; ``"none"``: the search alone (the paper). ``max_evals``
-        covers search and polish together.
-      predict: start a solve from the posture the start node's neighbours
-        predict at the new node's likely place (a local linear model of the
-        map, :mod:`roadmap.predict`) instead of the start node's own; False:
-        the paper's start.
-
-    Every field is checked when the settings are made (an
-    :class:`~ngik_jax.InvalidParameterError` naming it): counts are integers
-    (``k``, ``k_repel`` and ``connect_k`` at most :data:`MAX_NEIGHBOURS`),
-    numbers are finite, the choices are among those listed.
-
-    Acceptance:
-      k: attracting neighbours of the map-building term; None: the task dimension m (the paper).
-      k_repel: further neighbours that only repel (closer than d); None:
-        m (m + 1) (6 in 2-D: a triangular lattice's ring); 0: the paper's term.
-      min_separation: a result is rejected when a node lies within
-        ``min_separation * d`` of its task point (also between new nodes of one
-        round: the lower-cost one is kept).
-      max_cost: reject results whose cost ``h`` exceeds this; None: no limit.
-      first_nodes: at most this many nodes from the first round (the solves
-        from the spec's start posture, before the map has a node, lowest
-        cost first); None: all that the separation admits (the paper's). The
-        first round is a global search: its results often lie in different
-        local optima (push_sideways: the right wrist pronated 12 to 26 deg
-        in some, supinated -7 to -20 deg in others), each grows a patch of
-        the map, and where patches meet the map has a seam of edges that
-        turn a motor 30 to 56 deg. One seed grows one family of postures.
-
-    Stopping:
-      target_coverage: stop when this fraction of the probe points lies within
-        ``cover_radius * d`` of a node.
-      cover_radius: see above (fraction of d).
-      max_nodes: stop at this many nodes in the map.
-      max_rounds: stop after this many rounds in all (counting resumed ones); None: no limit.
-      patience_rounds: stop after this many rounds in a row without a new node.
-      time_budget_s: stop when this much wall time has passed in this call; None: no limit.
-
-    Edges (:meth:`Grower.connect`):
-      connect_k: join every node to at most this many nearest nodes in the
-        map's task space (each edge checked); 0: no edges. The nearest is
-        always tried; the others only within ``connect_radius``.
-      connect_radius: task-space radius of the edges, in spacings ``d``:
-        1.3 takes a grown map's first ring of neighbours, so the map becomes
-        a mesh of local edges and a path through it moves from task-space
-        neighbour to neighbour (a larger radius lets plans skip nodes with
-        longer, less natural straight-line steps).
-      connect_max_length: longest edge (rad, joint-space Euclidean); None: no limit.
-      edge_step: the edge checker's largest per-motor step between samples (rad).
-    """
-
-    problems_per_round: int = 16
-    popsize: int = 300
-    max_evals: int = 15_000
-    patience_evals: int | None = 1500
-    sigma0: float = 0.1
-    node_sigma0: float | None = 0.02
-    eta_sigma: float = 0.15
-    eta_B: float = 0.15
-    noise_std: float = 0.0
-    polish: str = "lbfgs"
-    polish_steps: int = 20
-    polish_gradient: str = "differences"
-    predict: bool = False
-    k: int | None = None
-    k_repel: int | None = None
-    min_separation: float = 0.6
-    max_cost: float | None = None
-    first_nodes: int | None = 1
-    target_coverage: float = 0.99
-    cover_radius: float = 1.0
-    max_nodes: int = 10_000
-    max_rounds: int | None = None
-    patience_rounds: int = 10
-    time_budget_s: float | None = None
-    connect_k: int = 12
-    connect_radius: float = 1.3
-    connect_max_length: float | None = None
-    edge_step: float = 0.05
-
-    def __post_init__(self) -> None:
-        c = checks
-
-        def keep(what: str, value: Any) -> None:
-            # a Python number stays as given (the fingerprint of checkpoints written before is unchanged);
-            # a NumPy one becomes a Python one (it would not be JSON-able in the fingerprint)
-            if type(getattr(self, what)) not in (int, float):
-                object.__setattr__(self, what, value)
-
-        for what in ("problems_per_round", "popsize", "max_evals", "max_nodes", "patience_rounds", "polish_steps"):
-            keep(what, c.check_int(getattr(self, what), what, minimum=1))
-        keep("connect_k", c.check_int(self.connect_k, "connect_k", minimum=0, maximum=MAX_NEIGHBOURS))
-        for what, low, high in (
-            ("k", 1, MAX_NEIGHBOURS),
-            ("k_repel", 0, MAX_NEIGHBOURS),
-            ("max_rounds", 1, 2**31 - 1),
-            ("first_nodes", 1, None),
-            ("patience_evals", 1, None),
-        ):
-            v = getattr(self, what)
-            if v is not None:
-                keep(what, c.check_int(v, f"{what} (None or an integer)", minimum=low, maximum=high))
-        if self.patience_rounds > 2**31 - 1:  # the checkpoint's counters
-            raise InvalidParameterError(f"patience_rounds must be <= 2**31 - 1, got {self.patience_rounds}")
-        if self.max_evals > _MAX_EVALS:
-            raise InvalidParameterError(f"max_evals must be <= {_MAX_EVALS} (int32 counters), got {self.max_evals}")
-        if self.max_nodes > MAX_COUNT:
-            raise InvalidParameterError(f"max_nodes must be <= 2**53, got {self.max_nodes}")
-        c.check_choice(self.polish, "polish", ("none", "lbfgs", "adam", "newton"))
-        c.check_choice(self.polish_gradient, "polish_gradient", ("autodiff", "differences"))
-        keep("predict", c.check_bool(self.predict, "predict"))
-        for what in ("sigma0", "eta_sigma", "eta_B", "min_separation", "cover_radius", "connect_radius", "edge_step"):
-            keep(what, c.check_float(getattr(self, what), what, positive=True, float32=True))
-        keep("noise_std", c.check_float(self.noise_std, "noise_std", minimum=0.0, float32=True))
-        tc = c.check_float(self.target_coverage, "target_coverage", positive=True, maximum=1.0)
-        keep("target_coverage", tc)
-        for what in ("node_sigma0", "max_cost", "time_budget_s", "connect_max_length"):
-            v = getattr(self, what)
-            if v is not None:
-                keep(
-                    what, c.check_float(v, f"{what} (None or a number)", positive=True, float32=what != "time_budget_s")
-                )
-
-    @classmethod
-    def preset(cls, name: str, **overrides: Any) -> GrowSettings:
-        """Measured settings for a kind of machine, with overrides.
-
-        ``"gpu"``: the class defaults (the paper's population of 300, 16 solves
-        a round, 3000 evaluations of search, then the polish). ``"cpu"``:
-        sized for a laptop CPU (8 solves a round, population 48, 600
-        evaluations of search, then the polish), what ``trm build`` uses on
-        a CPU.
-
-        Args:
-          name: ``"cpu"`` or ``"gpu"``.
-          **overrides: any other field.
-
-        Returns:
-          The settings.
-        """
-        presets = {
-            "gpu": {},
-            "cpu": dict(problems_per_round=8, popsize=48, max_evals=2520, patience_evals=300, patience_rounds=5),
-        }
-        if not isinstance(name, str) or name not in presets:
-            raise InvalidParameterError(f"unknown preset {name!r}: use one of {sorted(presets)}")
-        return cls(**(presets[name] | overrides))
-
-    def fingerprint(self) -> str:
-        """Hash of the settings that shape the grown nodes (not the stop rules, not the edges): resume checks it."""
-        d = {k: v for k, v in dataclasses.asdict(self).items() if k not in _STOP_FIELDS + _EDGE_FIELDS}
-        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
-
-
-@dataclass
-class GrowStats:
-    """What a build did.
-
-    Attributes:
-      rounds: rounds run in all (resumed ones included).
-      nodes: nodes in the map.
-      coverage: fraction of probe points within ``cover_radius * d`` of a node.
-      success_rate: new nodes per solve over all rounds.
-      solves: NGIK solves run; evals: their evaluations.
-      edges: edges added by the connection step.
-      wall_s: wall time of this call (s); solve_s, connect_s: of which solving / connecting.
-      nonfinite: evaluations whose cost was NaN or infinite (a user's term, a
-        degenerate direction...); they rank last, never become a node, and the
-        solves go on.
-      stop_reason: ``"covered"``, ``"max_nodes"``, ``"max_rounds"``,
-        ``"no_growth"``, ``"time_budget"`` or ``"interrupted"`` (Ctrl-C or
-        SIGTERM; see :class:`GrowInterrupted`).
-      history: per round: ``{"round", "nodes", "added", "coverage", "time_s", "evals", "nonfinite"}``.
-    """
-
-    rounds: int = 0
-    nodes: int = 0
-    coverage: float = 0.0
-    success_rate: float = 0.0
-    solves: int = 0
-    evals: int = 0
-    nonfinite: int = 0
-    edges: int = 0
-    wall_s: float = 0.0
-    solve_s: float = 0.0
-    connect_s: float = 0.0
-    stop_reason: str = ""
-    history: list[dict[str, Any]] = field(default_factory=list)
-
-    def to_json(self) -> dict[str, Any]:
-        """The statistics as a JSON-able dict."""
-        return dataclasses.asdict(self)
 
 
 # --------------------------------------------------------------------------- #

@@ -1,12 +1,12 @@
 """The paper's task maps (figure 6 of Stollenga et al., IROS 2013) on the iCub.
 
-Each function returns a :class:`~roadmap.grower.MapSpec`: the scene, the cost
+Each function returns a :class:`~roadmap.spec.MapSpec`: the scene, the cost
 ``h`` every node minimises, the task function ``g`` whose values the map
 covers, the task-space box, the node spacing ``d`` and the smoothness ``c``.
 :data:`MAPS` maps the short names to the functions::
 
-    >>> from roadmap import maps, grower                      # doctest: +SKIP
-    >>> rm, stats = grower.grow(maps.MAPS["reach"](), grower.GrowSettings(max_nodes=40))  # doctest: +SKIP
+    >>> from roadmap import grower, maps, settings            # doctest: +SKIP
+    >>> rm, stats = grower.grow(maps.MAPS["reach"](), settings.GrowSettings(max_nodes=40))  # doctest: +SKIP
 
 World frame: x forward, y to the robot's left, z up; the table top is at z = 0
 with its front edge at x = 0.16 m; at home the palms are at (0.29, +-0.15,
@@ -33,7 +33,7 @@ from ngik_jax.costs import Term, compose
 from ngik_jax.errors import InvalidParameterError
 from ngik_jax.robots import icub
 
-from .grower import MapSpec
+from .spec import MapSpec
 
 __all__ = [
     "MapSpec",

@@ -1,7 +1,7 @@
 """Where a map's next node goes, and the posture its solve starts from.
 
 The grower places a new node at distance ``d`` from its start node's
-neighbours (:func:`~roadmap.grower.map_building_term`). Two host-side
+neighbours (:func:`~roadmap.spec.map_building_term`). Two host-side
 predictions make that solve local and smooth:
 
 - :func:`lattice_targets`: the task point the map-building term's minimum

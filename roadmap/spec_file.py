@@ -28,7 +28,7 @@ The format is documented, with an example, in ``docs/map_files.md``::
     [cost.collision]
     kind = "collision"
 
-:func:`load` reads a file into a :class:`~roadmap.grower.MapSpec`;
+:func:`load` reads a file into a :class:`~roadmap.spec.MapSpec`;
 :func:`loads` reads TOML text. Every mistake (a missing key, an unknown key,
 kind, frame or joint, a wrong type) is a clear
 :class:`~ngik_jax.errors.InvalidParameterError` (or the library's error for
@@ -160,7 +160,7 @@ _TERMS = ["home_posture", "collision", "joint_inequalities", "position", "orient
 
 
 def loads(text: str, *, base: str | Path = ".", source: str = "<string>", spacing: float | None = None):
-    """A :class:`~roadmap.grower.MapSpec` from the TOML text of a map file.
+    """A :class:`~roadmap.spec.MapSpec` from the TOML text of a map file.
 
     Args:
       text: the file's text.
@@ -173,7 +173,7 @@ def loads(text: str, *, base: str | Path = ".", source: str = "<string>", spacin
     """
     from ngik_jax import costs, tasks
 
-    from .grower import MapSpec
+    from .spec import MapSpec
 
     try:
         doc = tomllib.loads(text)
@@ -216,7 +216,7 @@ def loads(text: str, *, base: str | Path = ".", source: str = "<string>", spacin
 
 
 def load(path: str | Path, *, spacing: float | None = None):
-    """A :class:`~roadmap.grower.MapSpec` from a map file (see :func:`loads`).
+    """A :class:`~roadmap.spec.MapSpec` from a map file (see :func:`loads`).
 
     Raises:
       InvalidParameterError: the file is missing or malformed.

@@ -25,7 +25,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import ngik_jax as nj
 from ngik_jax import costs, tasks
 from roadmap import io as rio
-from roadmap.grower import Grower, GrowInterrupted, GrowSettings, MapSpec
+from roadmap.grower import Grower, GrowInterrupted
+from roadmap.settings import GrowSettings
+from roadmap.spec import MapSpec
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from conftest import TOY_XML

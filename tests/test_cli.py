@@ -253,7 +253,7 @@ def test_resuming_a_checkpoint_grown_with_other_map_arguments_is_refused(capsys,
     rm = Roadmap(robot.motor_names, model_name=robot.name, model_hash=robot.model_hash)
     rm.add_map(spec.name, task_dim=spec.task_dim, spacing=spec.spacing, **spec.describe())
     from roadmap.cli import grow_settings
-    from roadmap.grower import GrowStats
+    from roadmap.settings import GrowStats
 
     state = {f"roadmap.{k}": v for k, v in roadmap_to_state(rm).items()}
     state.update(

@@ -18,17 +18,9 @@ from scipy.spatial import cKDTree
 import ngik_jax as nj
 from ngik_jax import costs, tasks
 from roadmap.checker import EdgeChecker, segment_points
-from roadmap.grower import (
-    BUILD_TERM,
-    Grower,
-    GrowSettings,
-    MapSpec,
-    map_building_params,
-    map_building_term,
-    probe_points,
-    select_starts,
-    selection_weights,
-)
+from roadmap.grower import Grower, probe_points, select_starts, selection_weights
+from roadmap.settings import GrowSettings
+from roadmap.spec import BUILD_TERM, MapSpec, map_building_params, map_building_term
 
 D = 0.1  # spacing (m)
 BALL = (0.55, 0.1, 0.5)  # the toy's ball (radius 0.05) moved into the box, at the tip's height

@@ -20,7 +20,9 @@ from scipy.spatial import cKDTree
 
 import ngik_jax as nj
 from roadmap import maps
-from roadmap.grower import Grower, GrowSettings, MapSpec
+from roadmap.grower import Grower
+from roadmap.settings import GrowSettings
+from roadmap.spec import MapSpec
 
 SMALL = GrowSettings(problems_per_round=4, popsize=32, max_evals=2920, patience_evals=500, max_rounds=3, connect_k=0)
 

@@ -27,7 +27,8 @@ from ngik_jax import costs
 from ngik_jax.errors import RoadmapFileError
 from ngik_jax.optimizers import make_optimizer, minimize
 from roadmap import io as rio
-from roadmap.grower import Grower, GrowInterrupted, MapSpec
+from roadmap.grower import Grower, GrowInterrupted
+from roadmap.spec import MapSpec
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _grow_script import grower as make_grower

@@ -30,7 +30,9 @@ MAP = textwrap.dedent(
     import ngik_jax as nj
     from ngik_jax import costs, tasks
     from conftest import TOY_XML
-    from roadmap.grower import Grower, GrowSettings, MapSpec
+    from roadmap.grower import Grower
+    from roadmap.settings import GrowSettings
+    from roadmap.spec import MapSpec
 
     def digest(rm):
         return hashlib.sha256(rm.postures.tobytes() + rm.edges.tobytes()).hexdigest()
