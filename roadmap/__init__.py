@@ -35,6 +35,7 @@ _SUBMODULES = frozenset(
         "spec",
         "spec_file",
         "trajectory",
+        "validate",
         "world_keys",
     }
 )

@@ -17,13 +17,17 @@ The wrapped :class:`networkx.Graph` is exposed as :attr:`Roadmap.graph` for
 reading; change the roadmap through its methods only, so that its cached
 arrays and KD-trees stay in step.
 
+The format's limits (:data:`POSTURE_BOUND`, :data:`TASK_BOUND`,
+:data:`MAX_COUNT`, :data:`MAX_TASK_DIM`) and the checks the graph shares with
+the files and the planner are :mod:`roadmap.validate`'s; the limits are
+importable from here too.
+
 This module is pure NumPy/SciPy/networkx: it never imports jax.
 """
 
 from __future__ import annotations
 
 import copy
-import json
 import math
 import numbers
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -34,14 +38,31 @@ import networkx as nx
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ngik_jax import checks
 from ngik_jax.errors import (
     InvalidParameterError,
-    ModelMismatchError,
     PlanningError,
     ShapeError,
     UnknownNameError,
     as_float64,
     unknown_name,
+)
+
+from .validate import (
+    MAX_COUNT,
+    MAX_TASK_DIM,
+    POSTURE_BOUND,
+    TASK_BOUND,
+    as_float_array,
+    check_edge_result,
+    check_map_description,
+    check_max_length,
+    check_model,
+    check_name,
+    check_postures,
+    is_finite_number,
+    json_normalize,
+    short_repr,
 )
 
 __all__ = [
@@ -62,231 +83,8 @@ SCHEMA_VERSION = 1
 CROSS = "cross"
 """The ``map`` attribute of edges joining nodes of two different maps."""
 
-POSTURE_BOUND = 1e4
-"""Largest magnitude of a posture coordinate (radians, or metres for a slide
-joint): far beyond any joint's range (about 1600 turns), so a posture beyond
-it is corrupt or a unit mistake. Node postures, planner starts and goals and
-map files are held to it; below it, segment lengths and KD-tree distances
-cannot overflow."""
-
-TASK_BOUND = 1e100
-"""Largest magnitude of a task-vector coordinate: beyond it, distances
-between task vectors (KD-trees, quality figures) could overflow."""
-
-MAX_COUNT = 2**53
-"""Largest success or trial count of a node: exact as a float64 (what the
-grower's selection weights compute in), and far from overflowing int64 as
-the counts go on growing."""
-
-MAX_TASK_DIM = 1024
-"""Largest task dimension of a map (a map's task vectors have this many
-coordinates at most); files announcing more are refused before anything is
-allocated."""
-
 EdgeOk = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``edge_ok(qa (E, n), qb (E, n)) -> bool (E,)``: is each segment free?"""
-
-
-# --------------------------------------------------------------------------- #
-# Small validation helpers (shared with planner.py and io.py).
-# --------------------------------------------------------------------------- #
-
-
-def json_normalize(value: Any, what: str) -> Any:
-    """Return ``value`` as it reads back from JSON (tuples become lists...).
-
-    Args:
-      value: a JSON-able value (str, int, float, bool, None, lists, str-keyed
-        dicts), finite floats only.
-      what: what the value is, for the error message.
-
-    Returns:
-      ``json.loads(json.dumps(value))``.
-
-    Raises:
-      InvalidParameterError: the value is not JSON-able or holds NaN/inf.
-    """
-    try:
-        return json.loads(json.dumps(value, allow_nan=False))
-    except (TypeError, ValueError) as e:
-        raise InvalidParameterError(
-            f"{what} must be JSON-serialisable (str, int, finite float, bool, None, lists, str-keyed dicts): {e}"
-        ) from None
-
-
-def as_float_array(x: Any, shape: tuple[int | None, ...], what: str) -> np.ndarray:
-    """Convert to a finite float64 array of a given shape.
-
-    Args:
-      x: array-like.
-      shape: expected shape; ``None`` entries match any size.
-      what: name of the argument, for error messages.
-
-    Returns:
-      A new C-contiguous float64 array.
-
-    Raises:
-      ShapeError: wrong number of dimensions or sizes.
-      InvalidParameterError: not numeric, or holds NaN/inf.
-    """
-    try:
-        a = np.array(x, dtype=np.float64, copy=True)
-    except (TypeError, ValueError) as e:
-        raise InvalidParameterError(f"{what} must be numeric: {e}") from None
-    ok = a.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, a.shape))
-    if not ok:
-        want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
-        raise ShapeError(f"{what} must have shape {want}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InvalidParameterError(f"{what} holds NaN or infinite values")
-    return a  # np.array(copy=True) is C-contiguous (and keeps 0-d as 0-d)
-
-
-def check_postures(q: np.ndarray, what: str) -> np.ndarray:
-    """Return ``q`` after checking every coordinate is within :data:`POSTURE_BOUND`.
-
-    Raises:
-      InvalidParameterError: a coordinate beyond +-POSTURE_BOUND (NaN too).
-    """
-    bad = ~(np.abs(q) <= POSTURE_BOUND)
-    if np.any(bad):
-        worst = float(np.max(np.abs(np.where(np.isnan(q), np.inf, q))))
-        raise InvalidParameterError(
-            f"{what} holds a coordinate of magnitude {worst:.3g}, beyond the "
-            f"posture bound {POSTURE_BOUND:g} (rad or m): not a posture"
-        )
-    return q
-
-
-def check_positive_int(k: Any, what: str) -> int:
-    """Return ``k`` as an int, checking it is an integer >= 1 (:func:`ngik_jax.checks.check_int`)."""
-    from ngik_jax.checks import check_int
-
-    return check_int(k, what, minimum=1)
-
-
-def check_max_length(max_length: Any) -> float:
-    """Return ``max_length`` as a float (``inf`` for None), checking it is > 0."""
-    if max_length is None:
-        return math.inf
-    v = float(max_length)
-    if not v > 0:
-        raise InvalidParameterError(f"max_length must be > 0, got {max_length!r}")
-    return v
-
-
-def check_edge_result(result: Any, n_edges: int, who: str) -> np.ndarray:
-    """Validate what an edge checker returned.
-
-    Args:
-      result: the checker's answer, array-like of bool or int, shape (E,).
-      n_edges: E, the number of segments asked about.
-      who: the checker's role, for error messages.
-
-    Returns:
-      A bool array of shape (E,).
-
-    Raises:
-      ShapeError: wrong shape.
-      InvalidParameterError: not booleans.
-    """
-    ok = np.asarray(result)
-    if ok.shape != (n_edges,):
-        raise ShapeError(f"{who} must return a bool array of shape ({n_edges},), got {ok.shape}")
-    if ok.dtype != np.bool_ and not np.issubdtype(ok.dtype, np.integer):
-        raise InvalidParameterError(f"{who} must return booleans, got dtype {ok.dtype}")
-    return ok.astype(bool)
-
-
-def _check_name(name: Any, what: str) -> str:
-    if not isinstance(name, str) or not name:
-        raise InvalidParameterError(f"{what} must be a non-empty str, got {name!r}")
-    return name
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def _numbers(x: Any, size: int) -> bool:
-    return isinstance(x, list) and len(x) == size and all(map(_is_number, x))
-
-
-def check_map_description(desc: Any, what: str, motor_names: Sequence[str]) -> dict[str, Any]:
-    """Check a map description (as JSON reads it) against the format's rules.
-
-    Required: ``task`` and ``cost`` (dicts), ``spacing`` (None or a finite
-    number >= 0), ``task_dim`` (an int in 1..:data:`MAX_TASK_DIM`). Checked
-    when present, because the library reads them: ``task.lower`` and
-    ``task.upper`` (task_dim finite numbers each, lower <= upper),
-    ``task.labels`` (task_dim str); for a position task (``task.kind ==
-    "position"``) ``task.frame`` (str), ``task.relative_to`` (str or None),
-    ``task.mask`` (three 0/1 numbers, task_dim of them 1); ``scene`` and
-    ``description`` (str); ``free_motors`` (distinct motor names);
-    ``rest`` (one finite number per motor). Other entries are free JSON.
-
-    Args:
-      desc: the description.
-      what: what it is, for the messages (e.g. ``"map 'reach'"``).
-      motor_names: the roadmap's motors.
-
-    Returns:
-      ``desc``.
-
-    Raises:
-      InvalidParameterError: naming the field and what was expected.
-    """
-
-    def need(ok: bool, field: str, expected: str, value: Any = None) -> None:
-        if not ok:
-            got = "" if value is None else f", got {_short(value)}"
-            raise InvalidParameterError(f"{what}: {field} must be {expected}{got}")
-
-    need(isinstance(desc, dict), "the description", "a dict", desc)
-    for key in ("task", "cost", "spacing", "task_dim"):
-        need(key in desc, key, "present (a map description needs task, cost, spacing, task_dim)")
-    m = desc["task_dim"]
-    int_dim = isinstance(m, int) and not isinstance(m, bool)
-    need(int_dim and 1 <= m <= MAX_TASK_DIM, "task_dim", f"an int in 1..{MAX_TASK_DIM}", m)
-    sp = desc["spacing"]
-    need(sp is None or (_is_number(sp) and sp >= 0), "spacing", "None or a finite number >= 0", sp)
-    task = desc["task"]
-    need(isinstance(task, dict), "task", "a dict", task)
-    need(isinstance(desc["cost"], dict), "cost", "a dict", desc["cost"])
-    for key in ("lower", "upper"):
-        if key in task:
-            need(_numbers(task[key], m), f"task.{key}", f"a list of {m} finite numbers", task[key])
-    if "lower" in task and "upper" in task:
-        ordered = all(a <= b for a, b in zip(task["lower"], task["upper"]))
-        need(ordered, "task.lower", "<= task.upper on every axis", task["lower"])
-    if "labels" in task:
-        labels = task["labels"]
-        ok = isinstance(labels, list) and len(labels) == m and all(isinstance(x, str) for x in labels)
-        need(ok, "task.labels", f"a list of {m} str", labels)
-    if task.get("kind") == "position":
-        need(isinstance(task.get("frame"), str), "task.frame", "a str (position task)", task.get("frame"))
-        rel = task.get("relative_to")
-        need(rel is None or isinstance(rel, str), "task.relative_to", "None or a str", rel)
-        if "mask" in task:
-            mask = task["mask"]
-            ok = _numbers(mask, 3) and all(v in (0, 1) for v in mask) and sum(mask) == m
-            need(ok, "task.mask", f"three 0/1 numbers with {m} ones (task_dim)", mask)
-    for key in ("scene", "description"):
-        if key in desc:
-            need(isinstance(desc[key], str), key, "a str", desc[key])
-    if "free_motors" in desc:
-        free = desc["free_motors"]
-        ok = isinstance(free, list) and all(isinstance(x, str) and x in motor_names for x in free)
-        need(ok and len(set(free)) == len(free), "free_motors", "a list of distinct motor names", free)
-    if "rest" in desc:
-        n = len(motor_names)
-        need(_numbers(desc["rest"], n), "rest", f"a list of {n} finite numbers (one per motor)", desc["rest"])
-    return desc
-
-
-def _short(value: Any, limit: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 # --------------------------------------------------------------------------- #
@@ -350,49 +148,6 @@ class RoadmapMeta:
         return f"model {self.model_name!r} (hash {self.model_hash!r}, {len(self.motor_names)} motors)"
 
 
-def _motor_diff(a: Sequence[str], b: Sequence[str]) -> str:
-    if len(a) != len(b):
-        return f"{len(a)} motors against {len(b)}"
-    diffs = [f"#{i}: {x!r} vs {y!r}" for i, (x, y) in enumerate(zip(a, b)) if x != y]
-    more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
-    return "motor names differ at " + ", ".join(diffs[:3]) + more
-
-
-def check_model(
-    meta: RoadmapMeta,
-    *,
-    model_name: str | None = None,
-    model_hash: str | None = None,
-    motor_names: Sequence[str] | None = None,
-    context: str = "the roadmap",
-) -> None:
-    """Raise ModelMismatchError unless ``meta`` matches the given model.
-
-    Only the given fields are compared; the hash and motor names are
-    authoritative, the model name only appears in the message.
-
-    Args:
-      meta: the roadmap's metadata.
-      model_name: name of the model it is used with (for the message).
-      model_hash: that model's hash, compared exactly.
-      motor_names: that model's motors, compared in order.
-      context: what is being checked, for the message.
-
-    Raises:
-      ModelMismatchError: the hash or motor names differ.
-    """
-    problems = []
-    if model_hash is not None and str(model_hash) != meta.model_hash:
-        problems.append(f"hash {meta.model_hash!r} vs {str(model_hash)!r}")
-    if motor_names is not None and tuple(motor_names) != meta.motor_names:
-        problems.append(_motor_diff(meta.motor_names, tuple(motor_names)))
-    if problems:
-        other = model_name if model_name is not None else "(unnamed)"
-        raise ModelMismatchError(
-            f"{context} was built for {meta.describe_model()} but is used with model {other!r}: " + "; ".join(problems)
-        )
-
-
 # --------------------------------------------------------------------------- #
 # The roadmap.
 # --------------------------------------------------------------------------- #
@@ -444,7 +199,7 @@ class Roadmap:
         if not names:
             raise InvalidParameterError("motor_names must be a non-empty sequence of str")
         for m in names:
-            _check_name(m, "every motor name")
+            check_name(m, "every motor name")
         if len(set(names)) != len(names):
             dup = sorted({m for m in names if names.count(m) > 1})
             raise InvalidParameterError(f"duplicate motor names: {dup}")
@@ -541,19 +296,19 @@ class Roadmap:
           InvalidParameterError: bad or duplicate name, task_dim < 1,
             negative spacing, a description that is not JSON-able.
         """
-        _check_name(name, "map name")
+        check_name(name, "map name")
         if name == CROSS:
             raise InvalidParameterError(f"{CROSS!r} is reserved for cross-map edges")
         if name in self.meta.maps:
             raise InvalidParameterError(f"map {name!r} already exists")
-        task_dim = check_positive_int(task_dim, "task_dim")
+        task_dim = checks.check_int(task_dim, "task_dim", minimum=1)
         if task_dim > MAX_TASK_DIM:
             raise InvalidParameterError(f"task_dim must be <= {MAX_TASK_DIM}, got {task_dim}")
-        if spacing is not None and not (_is_number(spacing) and spacing >= 0):
+        if spacing is not None and not (is_finite_number(spacing) and spacing >= 0):
             raise InvalidParameterError(f"spacing must be None or a finite number >= 0, got {spacing!r}")
         for arg, value in (("task", task), ("cost", cost)):
             if value is not None and not isinstance(value, Mapping):
-                raise InvalidParameterError(f"{arg} must be a dict or None, got {_short(value)}")
+                raise InvalidParameterError(f"{arg} must be a dict or None, got {short_repr(value)}")
         desc = {
             "task": dict(task or {}),
             "cost": dict(cost or {}),
@@ -842,7 +597,7 @@ class Roadmap:
         if size == 0:
             where = "the roadmap is empty" if map is None else f"map {map!r} is empty"
             raise PlanningError(f"no nodes to search: {where}")
-        k = min(check_positive_int(k, "k"), size)
+        k = min(checks.check_int(k, "k", minimum=1), size)
         d, idx = self._tree(kind, map).query(x, k=np.arange(1, k + 1), workers=-1)
         if np.any(idx >= size):  # cKDTree's "no neighbour": distances overflowed
             raise InvalidParameterError("distance overflow in the nearest-neighbour search (values beyond 1e154?)")
@@ -995,7 +750,7 @@ class Roadmap:
         Returns:
           The number of edges added.
         """
-        k = check_positive_int(k, "k")
+        k = checks.check_int(k, "k", minimum=1)
         max_length = check_max_length(max_length)
         scope = self._scope(map)
         queries = self._query_ids(nodes, scope, map)
@@ -1044,7 +799,7 @@ class Roadmap:
           >>> rm.connect_task_neighbours(3, free, "line", radius=1.5)   # 0-1, 1-2, and 3 to its nearest, 2
           3
         """
-        k = check_positive_int(k, "k")
+        k = checks.check_int(k, "k", minimum=1)
         max_length = check_max_length(max_length)
         if not (isinstance(radius, numbers.Real) and math.isfinite(radius) and radius > 0):
             raise InvalidParameterError(f"radius must be a finite number > 0, got {radius!r}")
@@ -1105,7 +860,7 @@ class Roadmap:
           >>> rm.graph.edges[1, 2]["map"] == CROSS
           True
         """
-        k = check_positive_int(k, "k")
+        k = checks.check_int(k, "k", minimum=1)
         max_length = check_max_length(max_length)
         wanted = self.meta.maps if maps is None else maps
         names = [self._check_map(m) for m in wanted]
@@ -1201,7 +956,7 @@ class Roadmap:
                 )
         for m, new in names.items():
             if new not in self.meta.maps:
-                _check_name(new, "map name")
+                check_name(new, "map name")
                 if new == CROSS:
                     raise InvalidParameterError(f"{CROSS!r} is reserved")
                 self.meta.maps[new] = copy.deepcopy(other.meta.maps[m])

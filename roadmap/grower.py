@@ -60,7 +60,7 @@ from ngik_jax.solver import Problem, Solver
 from ngik_jax.world import default_world
 
 from .checker import EdgeChecker
-from .graph import Roadmap, check_model
+from .graph import Roadmap
 from .io import (
     check_counter,
     check_json_record,
@@ -73,6 +73,7 @@ from .io import (
 from .predict import extrapolate_postures, free_spots, lattice_targets
 from .settings import _STOP_FIELDS, MAX_NEIGHBOURS, GrowSettings, GrowStats
 from .spec import _BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
+from .validate import check_model
 
 __all__ = [
     "GrowInterrupted",

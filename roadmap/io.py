@@ -49,14 +49,11 @@ import numpy as np
 
 from ngik_jax.errors import InvalidParameterError, RoadmapFileError
 
-from .graph import (
-    CROSS,
+from .graph import CROSS, SCHEMA_VERSION, Roadmap, RoadmapMeta
+from .validate import (
     MAX_COUNT,
     POSTURE_BOUND,
-    SCHEMA_VERSION,
     TASK_BOUND,
-    Roadmap,
-    RoadmapMeta,
     check_map_description,
     check_model,
     json_normalize,

@@ -30,6 +30,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
+from ngik_jax import checks
 from ngik_jax.errors import (
     InvalidParameterError,
     PlanningError,
@@ -37,19 +38,14 @@ from ngik_jax.errors import (
     UnknownNameError,
 )
 
-from .graph import (
-    Roadmap,
-    as_float_array,
-    check_edge_result,
-    check_positive_int,
-    check_postures,
-)
+from .graph import Roadmap
 from .trajectory import (
     MAX_DENSE_POINTS,
     densify,
     joint_limits_vector,
     time_parameterize,
 )
+from .validate import as_float_array, check_edge_result, check_postures
 from .world_keys import world_key_from_arrays
 
 __all__ = [
@@ -229,7 +225,7 @@ class Planner:
         n = roadmap.n_dof
         self.roadmap = roadmap
         self.edge_checker = edge_checker
-        self.k_connect = check_positive_int(k_connect, "k_connect")
+        self.k_connect = checks.check_int(k_connect, "k_connect", minimum=1)
         if not (isinstance(join_slack, numbers.Real) and join_slack >= 0 and not math.isnan(join_slack)):
             raise InvalidParameterError(f"join_slack must be a number >= 0, got {join_slack!r}")
         self.join_slack = float(join_slack)
@@ -242,8 +238,8 @@ class Planner:
         if not (isinstance(max_step, numbers.Real) and math.isfinite(max_step) and max_step > 0):
             raise InvalidParameterError(f"max_step must be > 0, got {max_step!r}")
         self.max_step = float(max_step)
-        self.max_worlds = check_positive_int(max_worlds, "max_worlds")
-        self.max_points = check_positive_int(max_points, "max_points")
+        self.max_worlds = checks.check_int(max_worlds, "max_worlds", minimum=1)
+        self.max_points = checks.check_int(max_points, "max_points", minimum=1)
         self._worlds: OrderedDict[Hashable, _World] = OrderedDict()
         self._graph = nx.Graph()  # the roadmap's structure + temporary nodes
         self._n_edges = 0

@@ -18,7 +18,7 @@ from ngik_jax import checks
 from ngik_jax.errors import InvalidParameterError
 from ngik_jax.optimizers.driver import _MAX_EVALS
 
-from .graph import MAX_COUNT
+from .validate import MAX_COUNT
 
 __all__ = ["MAX_NEIGHBOURS", "GrowSettings", "GrowStats"]
 

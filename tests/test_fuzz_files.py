@@ -32,7 +32,7 @@ import ngik_jax as nj
 from ngik_jax.errors import NGIKError
 from roadmap import Planner, Roadmap, load, load_checkpoint, map_quality, save
 from roadmap import io as rio
-from roadmap.graph import POSTURE_BOUND
+from roadmap.validate import POSTURE_BOUND
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _grow_script import grower as make_grower
