@@ -8,8 +8,9 @@ on ``ngik_jax``, never the reverse.
 
 Importing the package imports none of its modules: they load on first use
 (``roadmap.Planner``, ``roadmap.grower``...), so the host-only modules
-(:mod:`roadmap.graph`, :mod:`roadmap.io`, :mod:`roadmap.planner`,
-:mod:`roadmap.trajectory`, :mod:`roadmap.render` of saved maps) import
+(:mod:`roadmap.graph`, :mod:`roadmap.validate`, :mod:`roadmap.io`,
+:mod:`roadmap.planner`, :mod:`roadmap.trajectory`, :mod:`roadmap.plot` and
+:mod:`roadmap.render` of saved maps) import
 without JAX, and ``trm --help`` starts fast.
 """
 
@@ -28,6 +29,7 @@ _SUBMODULES = frozenset(
         "io",
         "maps",
         "planner",
+        "plot",
         "predict",
         "quality",
         "render",
@@ -75,7 +77,7 @@ _NAMES = {
     "map_quality": "quality",
     "plan_quality": "quality",
     "animate": "render",
-    "plot_map": "render",
+    "plot_map": "plot",
     "render_postures": "render",
     "densify": "trajectory",
     "time_parameterize": "trajectory",
@@ -102,8 +104,9 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     )
     from .maps import MAPS
     from .planner import EdgeCheckFn, Plan, Planner, PlanStats
+    from .plot import plot_map
     from .quality import MapQuality, PlanQuality, map_quality, plan_quality
-    from .render import animate, plot_map, render_postures
+    from .render import animate, render_postures
     from .settings import GrowSettings, GrowStats
     from .spec import MapSpec, map_building_term
     from .trajectory import densify, time_parameterize

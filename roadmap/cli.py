@@ -400,7 +400,7 @@ def _build(
     """Grow, connect, save and draw one map."""
     from roadmap import io as rio
     from roadmap.grower import Grower
-    from roadmap.render import plot_map
+    from roadmap.plot import plot_map
 
     t0 = time.perf_counter()
     from roadmap import spec_file
@@ -634,7 +634,8 @@ def _plan(rm, name: str, robot, checker, world, start: np.ndarray, goal: np.ndar
 
 def _draw_plan(rm, name: str, robot, plan, world, goal: np.ndarray, out: Path, camera: str, progress: bool) -> _Planned:
     """Write the three plan pictures: the map with the path, postures, GIF."""
-    from roadmap.render import animate, plot_map, render_postures
+    from roadmap.plot import plot_map
+    from roadmap.render import animate, render_postures
 
     out.mkdir(parents=True, exist_ok=True)
     desc = rm.meta.maps[name]
@@ -801,7 +802,8 @@ def _spread(points: np.ndarray, k: int) -> np.ndarray:
 def _cmd_render(args: argparse.Namespace) -> int:
     with _quiet_imports():
         import ngik_jax  # noqa: F401
-    from roadmap.render import plot_map, render_postures
+    from roadmap.plot import plot_map
+    from roadmap.render import render_postures
 
     loaded, names = _load(args.mapfile, args.map, one=False)
     rm = loaded.roadmap

@@ -1,4 +1,4 @@
-"""The pictures (roadmap.render) and the ``trm`` command line (roadmap.cli).
+"""The pictures (roadmap.plot, roadmap.render) and the ``trm`` command line (roadmap.cli).
 
 The end-to-end test runs ``trm demo`` once at a tiny size (12 nodes), then
 ``trm plan`` and ``trm render`` on the map it saved; the rest checks the
@@ -18,7 +18,8 @@ from ngik_jax.robots import icub
 from ngik_jax.world import default_world, move
 from roadmap import Roadmap, load, save
 from roadmap.cli import _protect_numbers, main
-from roadmap.render import animate, plot_map, render_frames, render_postures
+from roadmap.plot import plot_map
+from roadmap.render import animate, render_frames, render_postures
 
 W, H = 96, 72  # small tiles keep software rendering fast
 

@@ -40,7 +40,8 @@ def fresh(code: str) -> dict:
 def test_host_only_modules_import_without_jax():
     out = fresh(
         "import json, sys\n"
-        "import roadmap.graph, roadmap.io, roadmap.planner, roadmap.trajectory, roadmap.render\n"
+        "import roadmap.graph, roadmap.validate, roadmap.io, roadmap.planner, roadmap.trajectory\n"
+        "import roadmap.plot, roadmap.render\n"
         "import ngik_jax.errors\n"
         "print(json.dumps(sorted(m for m in ('jax', 'jaxlib', 'mujoco.mjx') if m in sys.modules)))"
     )
