@@ -8,8 +8,9 @@ on ``ngik_jax``, never the reverse.
 
 Importing the package imports none of its modules: they load on first use
 (``roadmap.Planner``, ``roadmap.grower``...), so the host-only modules
-(:mod:`roadmap.graph`, :mod:`roadmap.io`, :mod:`roadmap.planner`,
-:mod:`roadmap.trajectory`, :mod:`roadmap.render` of saved maps) import
+(:mod:`roadmap.graph`, :mod:`roadmap.validate`, :mod:`roadmap.io`,
+:mod:`roadmap.planner`, :mod:`roadmap.trajectory`, :mod:`roadmap.plot` and
+:mod:`roadmap.render` of saved maps) import
 without JAX, and ``trm --help`` starts fast.
 """
 
@@ -28,11 +29,15 @@ _SUBMODULES = frozenset(
         "io",
         "maps",
         "planner",
+        "plot",
         "predict",
         "quality",
         "render",
+        "settings",
+        "spec",
         "spec_file",
         "trajectory",
+        "validate",
         "world_keys",
     }
 )
@@ -47,12 +52,12 @@ _NAMES = {
     "EdgeOk": "graph",
     "Roadmap": "graph",
     "RoadmapMeta": "graph",
-    "GrowSettings": "grower",
+    "GrowSettings": "settings",
     "Grower": "grower",
-    "GrowStats": "grower",
-    "MapSpec": "grower",
+    "GrowStats": "settings",
+    "MapSpec": "spec",
     "grow": "grower",
-    "map_building_term": "grower",
+    "map_building_term": "spec",
     "CHECKPOINT_VERSION": "io",
     "load": "io",
     "load_checkpoint": "io",
@@ -72,7 +77,7 @@ _NAMES = {
     "map_quality": "quality",
     "plan_quality": "quality",
     "animate": "render",
-    "plot_map": "render",
+    "plot_map": "plot",
     "render_postures": "render",
     "densify": "trajectory",
     "time_parameterize": "trajectory",
@@ -86,14 +91,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from . import maps, render
     from .checker import EdgeChecker, segment_points, world_key
     from .graph import CROSS, SCHEMA_VERSION, EdgeOk, Roadmap, RoadmapMeta
-    from .grower import (
-        Grower,
-        GrowSettings,
-        GrowStats,
-        MapSpec,
-        grow,
-        map_building_term,
-    )
+    from .grower import Grower, grow
     from .io import (
         CHECKPOINT_VERSION,
         load,
@@ -106,8 +104,11 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     )
     from .maps import MAPS
     from .planner import EdgeCheckFn, Plan, Planner, PlanStats
+    from .plot import plot_map
     from .quality import MapQuality, PlanQuality, map_quality, plan_quality
-    from .render import animate, plot_map, render_postures
+    from .render import animate, render_postures
+    from .settings import GrowSettings, GrowStats
+    from .spec import MapSpec, map_building_term
     from .trajectory import densify, time_parameterize
     from .world_keys import world_key_from_arrays
 

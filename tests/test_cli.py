@@ -1,4 +1,4 @@
-"""The pictures (roadmap.render) and the ``trm`` command line (roadmap.cli).
+"""The pictures (roadmap.plot, roadmap.render) and the ``trm`` command line (roadmap.cli).
 
 The end-to-end test runs ``trm demo`` once at a tiny size (12 nodes), then
 ``trm plan`` and ``trm render`` on the map it saved; the rest checks the
@@ -18,7 +18,8 @@ from ngik_jax.robots import icub
 from ngik_jax.world import default_world, move
 from roadmap import Roadmap, load, save
 from roadmap.cli import _protect_numbers, main
-from roadmap.render import animate, plot_map, render_frames, render_postures
+from roadmap.plot import plot_map
+from roadmap.render import animate, render_frames, render_postures
 
 W, H = 96, 72  # small tiles keep software rendering fast
 
@@ -253,7 +254,7 @@ def test_resuming_a_checkpoint_grown_with_other_map_arguments_is_refused(capsys,
     rm = Roadmap(robot.motor_names, model_name=robot.name, model_hash=robot.model_hash)
     rm.add_map(spec.name, task_dim=spec.task_dim, spacing=spec.spacing, **spec.describe())
     from roadmap.cli import grow_settings
-    from roadmap.grower import GrowStats
+    from roadmap.settings import GrowStats
 
     state = {f"roadmap.{k}": v for k, v in roadmap_to_state(rm).items()}
     state.update(
