@@ -736,7 +736,9 @@ DeepMind's `dm_control` suite (`pip install dm-control`): a floating base (a fre
 root joint), 56 hinges in bodies of up to three, capsule limbs and ellipsoid hands,
 1 118 contact pairs. We pick the motors (the torso and the right arm; everything
 else, the floating base included, is held where the model puts it), solve a reach,
-solve a batch of them, grow a small map of the hand's reach and plan on it.
+solve a batch of them, grow a small map of the hand's reach and plan on it. Then the
+same, shorter, on dm_control's quadruped (a floating base with cylinder geoms: one
+leg's toe to points, a small map of its reach, a plan), and a look at a mesh arm.
 """),
     code("""
 # dm_control holds the model. Where it is missing, this cell installs it into this Python
@@ -860,6 +862,72 @@ mesh links and cylinder rings:
     code("""
 jaco = nj.load_robot(Path(dm_control.__file__).parent / "third_party" / "kinova" / "jaco_arm.xml")
 print(jaco.summary())
+"""),
+    md("""
+## A floating base with cylinders, end to end: dm_control's quadruped
+
+dm_control's quadruped has a floating base (a free root joint), four legs of four
+hinges, capsule legs, sphere toes, an ellipsoid torso and cylinder eyes. We load it
+as dm_control itself builds it for its `walk` and `run` tasks
+(`quadruped.make_model()`, which leaves out the arena's walls, ball and flat height
+field: the bare `suite/quadruped.xml` keeps a height-field `terrain`, whose pairs
+would send every pair through MJX, and `load_robot` would say so). The motors are
+the front left leg; the base and the other legs are held where the model puts them.
+The summary shows the cylinder pairs on the library's own path:
+"""),
+    code("""
+import mujoco, warnings
+with warnings.catch_warnings():   # dm_control.suite looks for a display when imported: none is needed here
+    warnings.simplefilter("ignore")
+    from dm_control.suite import common, quadruped
+
+leg = ["yaw_front_left", "pitch_front_left", "knee_front_left", "ankle_front_left"]
+quad = nj.load_robot(mujoco.MjModel.from_xml_string(quadruped.make_model(), common.ASSETS), motors=leg)
+print(quad.summary())
+"""),
+    md("""
+The front left toe to a point (and, in the same device batch, to other points),
+no contacts; then a small map of the toe's (x, z), with y free, and a plan on it.
+"""),
+    code(f"""
+QP = {{"tiny": 4, "cpu": 16, "gpu": 256}}[SIZE]
+rng = np.random.default_rng(0)
+foot_targets = np.vstack([[0.75, 0.5, 0.35],                      # the reach in the picture, then others
+                          np.column_stack([rng.uniform(0.55, 0.8, QP - 1), rng.uniform(0.4, 0.6, QP - 1),
+                                           rng.uniform(0.2, 0.4, QP - 1)])])
+quad_cost = nj.compose(
+    home=nj.costs.home_posture(quad),
+    collision=nj.costs.collision(quad, weight=10.0),
+    reach=nj.costs.position(quad, "toe_front_left", foot_targets[0], weight=1e4),
+)
+quad_solver = nj.Solver(quad, quad_cost, "xnes", popsize=16, max_evals=1600)
+quad_problems = quad_solver.stack([quad_solver.problem(params={{"reach": dict(quad_cost.params["reach"], target=t)}})
+                                   for t in foot_targets])
+t0 = time.perf_counter()
+quad_batch = quad_solver.solve_batch(np.tile(quad.home, (QP, 1)), seed=0, problems=quad_problems)
+foot_error = np.sqrt(np.asarray(quad_batch.raw["reach"]))      # m, the toe's distance to its target
+print(f"{{QP}} toe reaches in {{time.perf_counter() - t0:.1f}} s (with the compile): within "
+      f"{{1000 * foot_error.max():.1f}} mm, contacts {{np.asarray(quad_batch.raw['collision']).astype(int)}}")
+png = OUT / "quadruped.png"
+roadmap.render_postures(quad, np.stack([quad.home, quad_batch.q[0]]), png, camera="y", labels=["home", "reach"],
+                        targets=[foot_targets[0]], size={RENDER["tiny"]} if SIZE == "tiny" else {RENDER["cpu"]})
+display(Image(filename=str(png)))
+"""),
+    code("""
+quad_spec = roadmap.MapSpec("front_left_toe_xz", quad,
+                            nj.compose(home=nj.costs.home_posture(quad, weight=20.0), collision=nj.costs.collision(quad)),
+                            nj.tasks.position(quad, "toe_front_left", mask=(1, 0, 1)),
+                            lower=(0.5, 0.15), upper=(0.8, 0.45), spacing={"tiny": 0.15, "cpu": 0.05, "gpu": 0.03}[SIZE])
+quad_grower = roadmap.Grower(quad_spec, roadmap.GrowSettings(**grow))   # the humanoid map's settings
+t0 = time.perf_counter()
+quad_rm, quad_stats = quad_grower.grow(seed=0)
+QT = np.asarray(quad_rm.tasks("front_left_toe_xz"))
+quad_plan = roadmap.Planner(quad_rm, quad_grower.checker, velocity_limits=quad.velocity_limits).plan(
+    quad.home, QT[np.argmax(np.linalg.norm(QT - QT[0], axis=1))], map="front_left_toe_xz",
+    world_key=quad_grower.checker.register(quad_grower.world))
+print(f"{quad_stats.nodes} nodes, {quad_rm.num_edges} edges, coverage {quad_stats.coverage:.0%} in "
+      f"{time.perf_counter() - t0:.0f} s (with the compiles); a plan through nodes {quad_plan.nodes}: "
+      f"{quad_plan.length:.2f} rad, {quad_plan.duration:.1f} s")
 """),
     md("""
 Only height fields and SDF geoms still go through MJX's general (slow) collision

@@ -73,6 +73,10 @@ assert human.n_motors == len(torso + right_arm) and np.isfinite(res.cost)
 assert batch.cost.shape == (P,) and np.isfinite(batch.cost).all()
 assert stats.nodes >= 2 and plan.nodes and np.isfinite(plan.duration)
 assert jaco.npair > 0
+assert (quad.kinematics, quad.contacts) == ("tree", "primitive") and "cylinder" in quad.summary()  # the fast path
+assert foot_error.shape == (QP,) and foot_error.max() < 0.01, foot_error                   # every toe within 1 cm
+assert np.all(np.asarray(quad_batch.raw["collision"]) == 0) and np.all(quad_batch.feasible)  # contact-free
+assert quad_stats.nodes >= 2 and quad_plan.nodes and np.isfinite(quad_plan.duration)         # a map, a plan on it
 """,
     "06_scaling": """
 assert len(rates) == len(BATCHES) and all(r > 0 for r in rates)
