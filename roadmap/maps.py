@@ -31,7 +31,7 @@ import numpy as np
 from ngik_jax import costs, tasks
 from ngik_jax.costs import Term, compose
 from ngik_jax.errors import InvalidParameterError
-from ngik_jax.robots import icub
+from ngik_jax.robots import icub, icub_constants
 
 from .spec import MapSpec
 
@@ -179,21 +179,9 @@ def clearance(robot, *, distance: float = 0.01, ignore=(), weight: float = 0.1) 
 HAND_HOME_WEIGHT = 1.0
 """The fingers' weight in the maps' home term (the robot's own is 0.1)."""
 
-_FINGERS = (
-    "hand_finger",
-    "thumb_oppose",
-    "thumb_proximal",
-    "thumb_distal",
-    "index_proximal",
-    "index_distal",
-    "middle_proximal",
-    "middle_distal",
-    "pinky",
-)
-
 
 def _is_finger(motor: str) -> bool:
-    return motor[:2] in ("l_", "r_") and motor[2:] in _FINGERS
+    return motor[:2] in ("l_", "r_") and motor[2:] in icub_constants.HAND_MOTORS
 
 
 def _base(robot, *, ignore=(), home_weight: float = 20.0) -> dict[str, Term]:

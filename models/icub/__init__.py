@@ -6,6 +6,7 @@
 """
 
 from .constants import (
+    HAND_MOTORS,
     HOME,
     HOME_WEIGHTS,
     JOINT_NAMES,
@@ -23,6 +24,7 @@ from .constants import (
 )
 
 __all__ = [
+    "HAND_MOTORS",
     "HOME",
     "HOME_WEIGHTS",
     "JOINT_NAMES",

@@ -54,6 +54,7 @@ import numpy as np
 
 __all__ = [
     "HOME",
+    "HAND_MOTORS",
     "HOME_WEIGHTS",
     "JOINT_NAMES",
     "MOCAP_BODIES",
@@ -85,7 +86,7 @@ _ARM_MOTORS = (
     "wrist_pitch",
     "wrist_yaw",
 )
-_HAND_MOTORS = (
+HAND_MOTORS = (
     "hand_finger",
     "thumb_oppose",
     "thumb_proximal",
@@ -96,11 +97,12 @@ _HAND_MOTORS = (
     "middle_distal",
     "pinky",
 )
+"""A hand's motors, without the side's ``l_`` / ``r_`` prefix."""
 _SIDES = ("l", "r")
 
 MOTOR_NAMES: tuple[str, ...] = (
     ("torso_pitch", "torso_roll", "torso_yaw")
-    + tuple(f"{s}_{n}" for s in _SIDES for n in _ARM_MOTORS + _HAND_MOTORS)
+    + tuple(f"{s}_{n}" for s in _SIDES for n in _ARM_MOTORS + HAND_MOTORS)
     + ("neck_pitch", "neck_roll", "neck_yaw")
     + ("eyes_tilt", "eyes_version", "eyes_vergence")
 )
@@ -248,7 +250,7 @@ def _group(motor: str) -> str:
         return "neck"
     if base.startswith("eyes"):
         return "eyes"
-    if base in _HAND_MOTORS:
+    if base in HAND_MOTORS:
         return "hand"
     return "wrist" if base.startswith("wrist") else "arm"
 
