@@ -347,6 +347,33 @@ class Robot:
         q = self.check_posture(q)
         return coupled_qpos(self.coupling, q)
 
+    def frame_position(self, q: Any, name: str) -> np.ndarray:
+        """World position (3,) of a site or body at one posture, by C MuJoCo on the host.
+
+        No JAX and nothing to compile: for a single posture (a saved map's
+        node, a plan's waypoint). World objects stand where the model puts
+        them; batched work belongs to :func:`~ngik_jax.forward`.
+
+        Args:
+          q: (n_motors,) posture.
+          name: a site or body name (see :meth:`frame`).
+
+        Raises:
+          ShapeError, InvalidParameterError: a bad posture; UnknownNameError: no such frame.
+
+        Example:
+          >>> import numpy as np, ngik_jax as nj
+          >>> arm = nj.robots.two_link_arm()
+          >>> np.round(arm.frame_position(np.zeros(2), "tip"), 3)   # both links along x
+          array([0.6, 0. , 0. ])
+        """
+        index = self.frame(name)
+        m = self.mj_model
+        data = mujoco.MjData(m)
+        data.qpos[:] = self.qpos(self.check_posture(q, batch=False))
+        mujoco.mj_kinematics(m, data)
+        return np.array(data.site_xpos[index] if index < m.nsite else data.xpos[index - m.nsite])
+
     def clip(self, q: np.ndarray) -> np.ndarray:
         """Clip a posture to the motor limits (host, NumPy)."""
         return np.clip(self.check_posture(q), self.lower, self.upper)

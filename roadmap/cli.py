@@ -701,14 +701,7 @@ def _frame_position(robot, desc: dict[str, Any], q: np.ndarray) -> np.ndarray | 
     task = desc.get("task", {})
     if task.get("kind") != "position" or task.get("relative_to"):
         return None
-    import mujoco
-
-    m = robot.mj_model
-    data = mujoco.MjData(m)
-    data.qpos[:] = robot.qpos(q)
-    mujoco.mj_kinematics(m, data)
-    index = robot.frame(task["frame"])  # sites first, then bodies
-    return np.array(data.site_xpos[index] if index < m.nsite else data.xpos[index - m.nsite])
+    return robot.frame_position(q, task["frame"])
 
 
 def _mask(desc: dict[str, Any]) -> np.ndarray:

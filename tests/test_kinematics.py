@@ -67,6 +67,19 @@ def test_penetration_count_matches_mj_collision(toy, toy_fk):
     assert int(P.n_penetrating[0]) == len(penetrating)
 
 
+def test_host_frame_position_matches_the_batched_kinematics(toy, toy_fk, rng):
+    """``Robot.frame_position`` (C MuJoCo, one posture, no JAX) gives what ``forward`` gives, site or body."""
+    Q = toy.random_postures(rng, 8)
+    P = toy_fk(jnp.asarray(Q, jnp.float32), nj.default_world(toy))
+    for i, q in enumerate(Q):
+        for name in ("tip", "link2"):  # a site, a body
+            np.testing.assert_allclose(toy.frame_position(q, name), P.frame_pos[i, toy.frame(name)], atol=1e-6)
+    with pytest.raises(nj.ShapeError):
+        toy.frame_position(Q[:2], "tip")  # one posture, not a batch
+    with pytest.raises(nj.UnknownNameError):
+        toy.frame_position(Q[0], "tpi")
+
+
 def test_frame_lookup_errors(toy):
     assert toy.frame("tip") == toy.frame("site:tip")
     with pytest.raises(nj.UnknownNameError, match="did you mean 'tip'"):
