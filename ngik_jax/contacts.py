@@ -185,13 +185,19 @@ def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict,
     if shape == "cylinder":
         return {"r": size[:, 0].astype(np.float32), "h": size[:, 1].astype(np.float32)}
     if shape == "mesh":
-        verts = [hulls.setdefault(int(g), convex.hull_vertices(m, int(g))) for g in geoms]
+        for g in map(int, geoms):  # each mesh's hull (and table) once, however many pairs it is in
+            if g not in hulls:
+                hulls[g] = convex.hull_vertices(m, g)
+        verts = [hulls[int(g)] for g in geoms]
         nv = max(len(v) for v in verts)
         pad = np.stack([np.concatenate([v, np.repeat(v[:1], nv - len(v), 0)]) for v in verts])
         out = {"verts": tuple(pad[:, :, i].astype(np.float32) for i in range(3))}
         n_side = MESH_CUBE_SIDE
         if n_side:  # the support candidates by cube-map cell, one table row of `width` per cell
-            lists = [cells.setdefault((int(g), n_side), convex.support_cells(v, n_side)) for g, v in zip(geoms, verts)]
+            for g in map(int, geoms):
+                if (g, n_side) not in cells:
+                    cells[g, n_side] = convex.support_cells(hulls[g], n_side)
+            lists = [cells[int(g), n_side] for g in geoms]
             width = max(len(c) for cl in lists for c in cl)
             first, base, rows = {}, [], []
             for g, v, cl in zip(geoms, verts, lists):
