@@ -349,6 +349,18 @@ class EdgeChecker:
         self._worlds[key] = world
         return key
 
+    @classmethod
+    def for_map(cls, spec: Any, **kwargs: Any) -> EdgeChecker:
+        """The checker of a map (a :class:`~roadmap.MapSpec`): its hard cost terms where it has
+        any, the robot's contact pairs where it has none or asks for them (``spec.check_pairs``).
+
+        Args:
+          spec: the map's spec.
+          **kwargs: the other arguments of the checker (``max_step``, ``world``, ``devices``...).
+        """
+        hard = bool(spec.cost.hard_names)
+        return cls(spec.robot, spec.cost if hard else None, check_pairs=spec.check_pairs or not hard, **kwargs)
+
     def for_world(self, world: World | None = None) -> tuple[Callable[[Any, Any], np.ndarray], bytes]:
         """An ``edge_ok(qa, qb)`` bound to a world, and that world's key (registered).
 

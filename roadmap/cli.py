@@ -282,14 +282,7 @@ def _checker(robot, spec, world):
 
     if spec is None:
         return EdgeChecker(robot, world=world, point_buckets=(_CHECK_POINTS,))
-    hard = bool(spec.cost.hard_names)
-    return EdgeChecker(
-        spec.robot,
-        spec.cost if hard else None,
-        check_pairs=spec.check_pairs or not hard,
-        world=world,
-        point_buckets=(_CHECK_POINTS,),
-    )
+    return EdgeChecker.for_map(spec, world=world, point_buckets=(_CHECK_POINTS,))
 
 
 def _with_bar(check, checker, progress: bool, desc: str):

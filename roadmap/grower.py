@@ -258,14 +258,8 @@ class Grower:
     def checker(self) -> EdgeChecker:
         """The edge checker of the map's hard terms (built on first use)."""
         if "checker" not in self._shared:
-            has_hard = bool(self.spec.cost.hard_names)
-            self._shared["checker"] = EdgeChecker(
-                self.spec.robot,
-                self.spec.cost if has_hard else None,
-                max_step=self.settings.edge_step,
-                check_pairs=self.spec.check_pairs or not has_hard,
-                world=self.world,
-                devices=self.devices,
+            self._shared["checker"] = EdgeChecker.for_map(
+                self.spec, max_step=self.settings.edge_step, world=self.world, devices=self.devices
             )
         return self._shared["checker"]
 
