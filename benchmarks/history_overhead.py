@@ -26,15 +26,6 @@ import numpy as np
 import ngik_jax as nj
 
 
-def reach_cost(robot):
-    """solve_time.py's reach: home posture, collisions, the left palm to a point."""
-    return nj.compose(
-        home=nj.costs.home_posture(robot),
-        collision=nj.costs.collision(robot, weight=10.0),
-        reach=nj.costs.position(robot, "l_palm", (0.25, 0.2, 0.15), weight=1e4),
-    )
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", type=int, default=8)
@@ -42,6 +33,7 @@ def main() -> None:
     ap.add_argument("--evals", type=int, default=2400)
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
+    from solve_time import reach_cost  # solve_time.py's reach: home posture, collisions, the left palm to a point
 
     robot = nj.robots.icub("table")
     cost = reach_cost(robot)
