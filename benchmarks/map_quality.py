@@ -104,15 +104,16 @@ def _fmt(v, spec=".2f") -> str:
 
 def table(rows: list[dict]) -> list[str]:
     lines = [
-        "| map | nodes | coverage | smoothness index | joint nn / random (rad) | corr | max step (deg, median) | "
+        "| map | nodes | coverage | smoothness index | affine index | joint nn / random (rad) | corr | max step (deg, median) | "
         "nn joined | long edges | free from rest (rad) | plan nodes | plan max step (deg) | plan path ratio | "
         "build (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         q, p = r.get("quality") or {}, r.get("plan") or {}
         lines.append(
             f"| {r['map']} | {r['nodes']} | {_fmt(r['coverage'])} | {_fmt(q.get('smoothness_index'))} | "
+            f"{_fmt(q.get('affine_index'))} | "
             f"{_fmt(q.get('joint_nn'))} / {_fmt(q.get('joint_random'))} | {_fmt(q.get('correlation'))} | "
             f"{_fmt(q.get('max_motor_change_deg'), '.1f')} | {_fmt(q.get('nn_edge_share'))} | "
             f"{_fmt(q.get('long_edge_share'))} | {_fmt(q.get('free_from_rest'))} | {p.get('nodes', '-')} | "

@@ -15,6 +15,14 @@ motion. :func:`map_quality` measures that on a map of a roadmap:
   1 when joint distances grow in proportion to task distances, and about the
   inverse of the task ratio (4 to 5 on a 2-D map of some 100 nodes) when the
   postures are unrelated to their places;
+- the *affine index*: the smoothness index of the best affine map from task
+  to joint space (least squares over the map's nodes) at the same task
+  points. An affine map is as smooth as a map can be, yet it scores 1 only
+  when it moves the joints alike per unit of every task direction: where a
+  centimetre along one task axis turns the joints three times as far as one
+  along the other, the nearest neighbours along the first make even the
+  affine map score above 1. The smoothness index read against the affine
+  index tells roughness from the task's own anisotropy;
 - the correlation of task and joint distance over random pairs;
 - the graph: the share of nodes joined by an edge to their task-space nearest
   neighbour, and the share of the map's edges that span more than 2.5 node
@@ -66,6 +74,10 @@ class MapQuality:
       joint_ratio: ``joint_nn / joint_random`` (1: neighbours are as unrelated
         as random pairs).
       smoothness_index: ``joint_ratio / (task_nn / task_random)`` (1 ideal).
+      affine_index: the smoothness index of the best affine map ``t -> A t +
+        b`` (least squares over the nodes) at the same nodes and pairs: what
+        the task's anisotropy alone gives on this node layout (NaN for fewer
+        nodes than task dimensions + 2).
       correlation: Pearson correlation of task and joint distance over random
         pairs (1 ideal).
       max_motor_change_deg: median over nodes of the largest single-motor
@@ -92,6 +104,7 @@ class MapQuality:
     joint_random: float
     joint_ratio: float
     smoothness_index: float
+    affine_index: float
     correlation: float
     max_motor_change_deg: float
     max_motor_change_p90_deg: float
@@ -110,7 +123,8 @@ class MapQuality:
     def headline(self) -> str:
         """One line of the figures a user reads first."""
         parts = [
-            f"smoothness index {self.smoothness_index:.2f} (1 ideal)",
+            f"smoothness index {self.smoothness_index:.2f} (1 ideal; an affine map of these nodes "
+            f"{self.affine_index:.2f})",
             f"neighbours {self.joint_nn:.2f} rad apart (random pairs {self.joint_random:.2f})",
             f"largest motor step {self.max_motor_change_deg:.0f} deg",
         ]
@@ -185,9 +199,21 @@ def map_quality(
     task_pairs = np.linalg.norm(T[a] - T[b], axis=1)
     joint_pairs = np.linalg.norm(Q[a] - Q[b], axis=1)
     task_random, joint_random = float(np.median(task_pairs)), float(np.median(joint_pairs))
-    joint_ratio = float(np.median(joint_nn)) / joint_random if joint_random > 0 else float("nan")
-    task_ratio = float(np.median(task_nn)) / task_random if task_random > 0 else float("nan")
+    joint_ratio = _ratio(float(np.median(joint_nn)), joint_random)
+    task_ratio = _ratio(float(np.median(task_nn)), task_random)
     corr = _correlation(task_pairs, joint_pairs)
+    # the same index of the best affine map t -> A t + b over these nodes
+    affine = float("nan")
+    if n >= T.shape[1] + 2:
+        X = np.hstack([T, np.ones((n, 1))])
+        Qa = X @ np.linalg.lstsq(X, Q, rcond=None)[0]
+        affine = _ratio(
+            _ratio(
+                float(np.median(np.linalg.norm(Qa[nn] - Qa, axis=1))),
+                float(np.median(np.linalg.norm(Qa[a] - Qa[b], axis=1))),
+            ),
+            task_ratio,
+        )
 
     # the graph of the map
     edges = _map_edges(roadmap, ids)
@@ -212,7 +238,8 @@ def map_quality(
         task_random=task_random,
         joint_random=joint_random,
         joint_ratio=joint_ratio,
-        smoothness_index=joint_ratio / task_ratio if task_ratio > 0 else float("nan"),
+        smoothness_index=_ratio(joint_ratio, task_ratio),
+        affine_index=affine,
         correlation=corr,
         max_motor_change_deg=float(np.median(step)),
         max_motor_change_p90_deg=float(np.percentile(step, 90)),
@@ -222,6 +249,10 @@ def map_quality(
         free_motors=free,
         free_from_rest=free_rest,
     )
+
+
+def _ratio(x: float, y: float) -> float:
+    return x / y if y > 0 and math.isfinite(x) else float("nan")
 
 
 def _correlation(x: np.ndarray, y: np.ndarray) -> float:

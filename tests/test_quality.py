@@ -50,6 +50,7 @@ def test_an_ideal_lattice_scores_one_and_shuffled_postures_do_not():
     q = map_quality(good, "m")
     assert q.nodes == 81 and q.coverage == pytest.approx(1.0)
     assert q.smoothness_index == pytest.approx(1.0, abs=0.05)
+    assert q.affine_index == pytest.approx(q.smoothness_index)  # the postures are affine already
     assert q.correlation > 0.99
     assert q.nn_edge_share == 1.0 and q.long_edge_share == 0.0
     assert q.free_motors == ("c", "d") and q.free_from_rest == 0.0
@@ -59,6 +60,28 @@ def test_an_ideal_lattice_scores_one_and_shuffled_postures_do_not():
     assert bad.smoothness_index > 3.0 and abs(bad.correlation) < 0.3
     assert bad.joint_ratio > 0.7 and bad.max_motor_change_deg > 5 * q.max_motor_change_deg
     assert math.isnan(bad.nn_edge_share) and bad.edges == 0
+
+
+def test_the_affine_index_tells_anisotropy_from_roughness():
+    # a smooth map that turns the joints 4 times as far per metre along x as along y, on nodes whose
+    # nearest neighbours lie along x (1 spacing) rather than y (1.5 spacings)
+    gx, gy = np.arange(12) * D, np.arange(8) * 1.5 * D
+    T = np.stack(np.meshgrid(gx, gy, indexing="ij"), -1).reshape(-1, 2)
+    Q = np.stack([4.0 * T[:, 0], T[:, 1], np.zeros(len(T))], -1)
+    rm = Roadmap(["a", "b", "c"])
+    rm.add_map("m", task_dim=2, spacing=D)
+    rm.add_nodes(Q, T, np.zeros(len(T)), map="m")
+    q = map_quality(rm, "m")
+    assert q.smoothness_index > 1.3  # anisotropy alone lifts the index above 1 (measured 1.52) ...
+    assert q.affine_index == pytest.approx(q.smoothness_index, rel=1e-9)  # ... and the affine map scores the same
+    # the same nodes, postures rough: the index rises far above the affine map's
+    rough = Roadmap(["a", "b", "c"])
+    rough.add_map("m", task_dim=2, spacing=D)
+    noise = np.random.default_rng(0).normal(0.0, 0.3, Q.shape)
+    rough.add_nodes(Q + noise, T, np.zeros(len(T)), map="m")
+    r = map_quality(rough, "m")
+    assert r.smoothness_index > 1.5 * r.affine_index
+    assert r.affine_index == pytest.approx(q.affine_index, rel=0.3)  # the fit sees through the noise
 
 
 def test_the_free_motors_distance_from_rest_and_the_long_edges():
