@@ -70,6 +70,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ngik_jax.checks import check_float, check_int
 from ngik_jax.errors import InvalidParameterError, unknown_name
 
 __all__ = [
@@ -117,24 +118,6 @@ class PolishSettings(NamedTuple):
     memory: int
 
 
-def _int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InvalidParameterError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise InvalidParameterError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise InvalidParameterError(f"{name} must be finite and > 0, got {v}")
-    return v
-
-
 def polish_settings(
     method: str = "lbfgs",
     *,
@@ -165,15 +148,15 @@ def polish_settings(
         raise InvalidParameterError(f"polish must be one of {list(POLISH_METHODS)}, got {method!r}")
     if method not in POLISH_METHODS:
         raise unknown_name("polish method", method, POLISH_METHODS)
-    steps = _int("polish_steps", steps, 1)
-    trials = _int("polish_trials", trials, 1)
+    steps = check_int(steps, "polish_steps", minimum=1)
+    trials = check_int(trials, "polish_trials", minimum=1)
     if shrink is None:
         shrink = 10.0 if method == "newton" else 4.0
-    shrink = _positive("polish_shrink", shrink)
+    shrink = check_float(shrink, "polish_shrink", positive=True)
     if shrink <= 1:
         raise InvalidParameterError(f"polish_shrink must be > 1, got {shrink}")
-    lr = _positive("polish_lr", lr)
-    memory = _int("polish_memory", memory, 1)
+    lr = check_float(lr, "polish_lr", positive=True)
+    memory = check_int(memory, "polish_memory", minimum=1)
     if method == "none":
         return None
     return PolishSettings(method, steps, trials, shrink, lr, memory)

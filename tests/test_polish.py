@@ -213,13 +213,13 @@ def test_bad_polish_settings_fail_clearly(arm, smooth_cost):
         nj.Solver(arm, smooth_cost, polish="bfgs")
     with pytest.raises(nj.InvalidParameterError, match="polish must be one of"):
         nj.Solver(arm, smooth_cost, polish=None)
-    with pytest.raises(nj.InvalidParameterError, match="polish_steps must be >= 1"):
+    with pytest.raises(nj.InvalidParameterError, match="polish_steps must be an integer >= 1"):
         nj.Solver(arm, smooth_cost, polish="lbfgs", polish_steps=0)
     with pytest.raises(nj.InvalidParameterError, match="polish_trials must be an integer"):
         nj.Solver(arm, smooth_cost, polish="lbfgs", polish_trials=2.5)
     with pytest.raises(nj.InvalidParameterError, match="polish_shrink must be > 1"):
         nj.Solver(arm, smooth_cost, polish="lbfgs", polish_shrink=1.0)
-    with pytest.raises(nj.InvalidParameterError, match="polish_lr must be finite and > 0"):
+    with pytest.raises(nj.InvalidParameterError, match="polish_lr must be > 0"):
         nj.Solver(arm, smooth_cost, polish="adam", polish_lr=-0.1)
     with pytest.raises(nj.InvalidParameterError, match="less than one generation"):
         nj.Solver(arm, smooth_cost, popsize=8, max_evals=300, polish="lbfgs")  # 30 steps need 330

@@ -29,9 +29,8 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from ngik_jax.errors import InvalidParameterError
+from ngik_jax.checks import check_int
 
 __all__ = [
     "Optimizer",
@@ -130,25 +129,4 @@ def check_dim(dim: int) -> int:
     Raises:
       InvalidParameterError: if ``dim`` is not a positive integer.
     """
-    return check_int("dim", dim, minimum=1)
-
-
-def check_int(name: str, value: int, *, minimum: int) -> int:
-    """Validate an integer static setting on the host.
-
-    Args:
-      name: the setting's name, for the message.
-      value: its value.
-      minimum: the smallest allowed value.
-
-    Returns:
-      ``value`` as an int.
-
-    Raises:
-      InvalidParameterError: if ``value`` is not an integer ``>= minimum``.
-    """
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InvalidParameterError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise InvalidParameterError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
+    return check_int(dim, "dim", minimum=1)

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax.checks import shape_of
+from ngik_jax.checks import check_int, shape_of
 from ngik_jax.errors import InvalidParameterError, ShapeError
 from ngik_jax.optimizers import refine as _refine
 from ngik_jax.optimizers.base import Optimizer, Params, sanitize_costs
@@ -180,15 +180,6 @@ def _check_limits(lower: Any, upper: Any, dim: int) -> None:
     known = lower is not None and upper is not None and lo is not None and hi is not None
     if known and np.any(lo > hi):
         raise InvalidParameterError("lower must be <= upper everywhere")
-
-
-def _check_int(name: str, value: Any, minimum: int) -> int:
-    """Validate a static integer setting."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InvalidParameterError(f"{name} must be an int, got {value!r}")
-    if value < minimum:
-        raise InvalidParameterError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
 
 
 def _check_params(optimizer: Optimizer, params: Params | None) -> Params:
@@ -577,15 +568,15 @@ def minimize(
             f"key must be one PRNG key (jax.random.key(seed)), got {type(key).__name__} of shape {shape_of(key, 'key')}"
         )
     _check_limits(lower, upper, d)
-    max_evals = _check_int("max_evals", max_evals, pop)
+    max_evals = check_int(max_evals, "max_evals", minimum=pop)
     if max_evals > _MAX_EVALS:
         raise InvalidParameterError(f"max_evals must be <= {_MAX_EVALS} (int32 counters), got {max_evals}")
     if patience_evals is not None:
-        patience_evals = _check_int("patience_evals", patience_evals, 1)
-    horizon = _check_int(
-        "history_len",
+        patience_evals = check_int(patience_evals, "patience_evals", minimum=1)
+    horizon = check_int(
         min(math.ceil(max_evals / pop), _MAX_HISTORY) if history_len is None else history_len,
-        1,
+        "history_len",
+        minimum=1,
     )
     for name, value in (
         ("sigma_tol", sigma_tol),

@@ -21,10 +21,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ngik_jax.checks import check_int
 from ngik_jax.optimizers.base import (
     Optimizer,
     check_dim,
-    check_int,
     float_dtype,
     sanitize_costs,
     update_best,
@@ -88,7 +88,7 @@ def metropolis_hastings(dim: int, popsize: int = 1) -> Optimizer:
       InvalidParameterError: for a non-positive ``dim`` or ``popsize``.
     """
     d = check_dim(dim)
-    k = check_int("popsize", popsize, minimum=1)
+    k = check_int(popsize, "popsize", minimum=1)
 
     def default_params() -> MHParams:
         return MHParams(*(jnp.asarray(v, float_dtype()) for v in (0.005, 0.001)))

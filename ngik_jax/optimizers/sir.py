@@ -32,10 +32,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ngik_jax.checks import check_int
 from ngik_jax.optimizers.base import (
     Optimizer,
     check_dim,
-    check_int,
     float_dtype,
     sanitize_costs,
     update_best,
@@ -141,7 +141,7 @@ def _reweight(log_weights: Array, costs: Array, temperature: Array) -> Array:
 def _make_sir(dim: int, popsize: int, always_resample: bool, name: str) -> Optimizer:
     """Shared builder of SIR (``always_resample=False``) and SIRD."""
     d = check_dim(dim)
-    n = check_int("popsize", popsize, minimum=2)
+    n = check_int(popsize, "popsize", minimum=2)
 
     def default_params() -> SIRParams:
         values = (0.005, 0.001, 0.75, 0.0)

@@ -38,12 +38,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax.checks import check_float
+from ngik_jax.checks import check_float, check_int
 from ngik_jax.errors import InvalidParameterError
 from ngik_jax.optimizers.base import (
     Optimizer,
     check_dim,
-    check_int,
     float_dtype,
     sanitize_costs,
     update_best,
@@ -238,8 +237,8 @@ def xnes(
         ``renorm_every < 1``.
     """
     d = check_dim(dim)
-    lam = check_int("popsize", default_popsize(d) if popsize is None else popsize, minimum=2)
-    renorm_every = check_int("renorm_every", renorm_every, minimum=1)
+    lam = check_int(default_popsize(d) if popsize is None else popsize, "popsize", minimum=2)
+    renorm_every = check_int(renorm_every, "renorm_every", minimum=1)
     if isinstance(learning_rate, str):
         if learning_rate not in ("population", "paper"):
             raise InvalidParameterError(
