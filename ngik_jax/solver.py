@@ -172,7 +172,8 @@ class Solver:
         :func:`jax.distributed.initialize`), a count, a list of devices or a
         one-axis mesh (see :mod:`ngik_jax.sharding`). A batch is split along
         its problem axis (padded to a multiple of the device count); the
-        results do not depend on the number of devices beyond rounding
+        results do not depend on the number of devices, bit for bit where
+        tested, as long as XLA compiles the same arithmetic for each mesh
         (``docs/scaling.md``).
       polish: gradient polish of the search's best posture (see
         :mod:`ngik_jax.polish`): ``"none"`` (the default: the search alone,

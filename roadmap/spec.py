@@ -232,13 +232,17 @@ def map_building_term(
     )
 
     def fn(poses, q, world, p):
+        # one reciprocal, then products only: XLA may turn ``x / d`` into ``x * (1 / d)`` (a rounding apart) in
+        # one compiled program and not in another (it did between the 1- and 2-device programs of a batch), and
+        # the search amplifies that last bit into a different map
+        inv_d = 1.0 / p["d"]
         t = task(poses, q, world)
         dist = jnp.sqrt(jnp.sum((t - p["t"]) ** 2, axis=-1) + 1e-12)
-        attract = jnp.sum(p["attract"] * ((dist - p["d"]) / p["d"]) ** 2)
-        repel = jnp.sum(p["repel"] * jnp.maximum((p["d"] - dist) / p["d"], 0.0) ** 2)
+        attract = jnp.sum(p["attract"] * ((dist - p["d"]) * inv_d) ** 2)
+        repel = jnp.sum(p["repel"] * jnp.maximum((p["d"] - dist) * inv_d, 0.0) ** 2)
         out = jnp.maximum(p["lower"] - t, 0.0) + jnp.maximum(t - p["upper"], 0.0)
         smooth = p["c"] * jnp.sum(p["s"] * jnp.sqrt(jnp.sum((q - p["qn"]) ** 2, axis=-1) + 1e-12))
-        return attract + repel + _BOX_WEIGHT * jnp.sum(out**2) / p["d"] ** 2 + smooth
+        return attract + repel + _BOX_WEIGHT * jnp.sum(out**2) * inv_d**2 + smooth
 
     return Term(
         fn,

@@ -43,12 +43,11 @@ MAP = textwrap.dedent(
                    level=costs.position(toy, "tip", (0, 0, 0.5), mask=(0, 0, 1), weight=100.0))
     spec = MapSpec("reach", toy, h, tasks.position(toy, "tip", mask=(1, 1, 0)), (0.3, -0.3), (0.8, 0.3), 0.1,
                    smoothness=0.01, world=world)
-    # 6 problems per round: padded to 8 on four devices. first_nodes=None: with one seed the later rounds'
-    # solves start from one or two nodes, and XLA's CPU code rounds some of them differently at 2 and 6
-    # problems a device (a 3e-5 rad difference by the third round): the map is bitwise the same only on
-    # this configuration, see docs/scaling.md
+    # 6 problems per round: padded to 8 on four devices; the default first_nodes=1 (one seed). This map
+    # differed by 6e-5 rad between 1 and 4 devices while the map-building term divided by the spacing: XLA
+    # compiled one of its divisions as a product by the reciprocal in the 1-device program only (spec.py)
     st = GrowSettings(problems_per_round=6, popsize=16, max_evals=1120, patience_evals=240, sigma0=0.3,
-                      max_rounds=4, connect_k=4, first_nodes=None)
+                      max_rounds=6, connect_k=4)
     """
 )
 
