@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
 from pathlib import Path
@@ -150,12 +151,16 @@ def main(argv=None) -> dict:
         device=str(dev.device_kind),
         platform=dev.platform,
         host=platform.node(),
+        **host_info(),
         settings={k: v for k, v in vars(args).items() if k not in ("out", "progress")},
         grow_settings=GrowSettings.preset(args.preset).__dict__,
         maps=rows,
     )
     text = "\n".join(
-        [f"device: {out['device']} ({out['platform']}), preset {args.preset}, up to {args.nodes} nodes a map", ""]
+        [
+            f"device: {out['device']} ({out['platform']}; {out['cpu']}, jax {out['jax']}), preset {args.preset}, up to {args.nodes} nodes a map",
+            "",
+        ]
         + table(rows)
     )
     print(text)
@@ -165,6 +170,17 @@ def main(argv=None) -> dict:
     (folder / f"{stem}.md").write_text(text + "\n")
     (folder / f"{stem}.json").write_text(json.dumps(out, indent=2, default=float))
     return out
+
+
+def host_info() -> dict:
+    """The CPU model and the JAX version: grown maps differ between machines by rounding alone."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return dict(cpu=cpu, cores=os.cpu_count(), jax=jax.__version__)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -207,6 +206,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the grown maps and of the lattice jitter")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args()
+    from map_quality import host_info  # benchmarks/ is the script's folder
+
     from ngik_jax import enable_compilation_cache
 
     enable_compilation_cache()  # the grown maps' compiles kept across runs
@@ -223,13 +224,12 @@ def main() -> None:
     plat = jax.devices()[0].platform
     meta = dict(
         command=f"python benchmarks/map_reference.py --steps {args.steps} --preset {args.preset} --nodes {args.nodes} --seed {args.seed}",
-        machine=platform.machine(),
-        processor=platform.processor(),
+        **host_info(),
         platform=plat,
         steps=args.steps,
     )
     (out / f"map_reference_{plat}.json").write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
-    head = f"Device: {plat}, maps grown at the {args.preset} preset (up to {args.nodes} nodes), {args.steps} L-BFGS-B iterations a node; `{meta['command']}`"
+    head = f"Device: {plat} ({meta['cpu']}, jax {meta['jax']}), maps grown at the {args.preset} preset (up to {args.nodes} nodes), {args.steps} L-BFGS-B iterations a node; `{meta['command']}`"
     (out / f"map_reference_{plat}.md").write_text(head + "\n\n" + md + "\n")
 
 
