@@ -35,7 +35,6 @@ import argparse
 import importlib.util
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -50,6 +49,8 @@ ROOT = Path(__file__).resolve().parents[1]
 for _p in (str(ROOT), str(ROOT / "benchmarks")):
     if _p not in sys.path:
         sys.path.insert(0, _p)
+
+from _host import host_info  # noqa: E402  (benchmarks/ is on the path from here)
 
 CMU_TORSO = [
     "lowerbackrz",
@@ -453,9 +454,7 @@ def main(argv=None) -> dict:
     device = jax.devices()[0]
     res = dict(
         device=f"{device.platform}: {getattr(device, 'device_kind', '')}",
-        cpu_count=os.cpu_count(),
-        cpu=platform.processor() or platform.machine(),
-        jax_version=jax.__version__,
+        **host_info(),
         mujoco_version=mujoco.__version__,
         batches=batches,
         repeats=args.repeats,

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import platform
 import time
 from pathlib import Path
@@ -30,6 +29,7 @@ from pathlib import Path
 import jax
 import networkx as nx
 import numpy as np
+from _host import host_info  # benchmarks/ is the script's folder
 
 from ngik_jax.errors import PlanningError
 from roadmap import MAPS, Grower, GrowSettings, Planner, map_quality, plan_quality
@@ -158,7 +158,7 @@ def main(argv=None) -> dict:
     )
     text = "\n".join(
         [
-            f"device: {out['device']} ({out['platform']}; {out['cpu']}, jax {out['jax']}), preset {args.preset}, up to {args.nodes} nodes a map",
+            f"device: {out['device']} ({out['platform']}; {out['cpu']}, jax {out['jax_version']}), preset {args.preset}, up to {args.nodes} nodes a map",
             "",
         ]
         + table(rows)
@@ -170,17 +170,6 @@ def main(argv=None) -> dict:
     (folder / f"{stem}.md").write_text(text + "\n")
     (folder / f"{stem}.json").write_text(json.dumps(out, indent=2, default=float))
     return out
-
-
-def host_info() -> dict:
-    """The CPU model and the JAX version: grown maps differ between machines by rounding alone."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return dict(cpu=cpu, cores=os.cpu_count(), jax=jax.__version__)
 
 
 if __name__ == "__main__":

@@ -206,7 +206,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the grown maps and of the lattice jitter")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args()
-    from map_quality import host_info  # benchmarks/ is the script's folder
+    from _host import host_info  # benchmarks/ is the script's folder
 
     from ngik_jax import enable_compilation_cache
 
@@ -229,7 +229,7 @@ def main() -> None:
         steps=args.steps,
     )
     (out / f"map_reference_{plat}.json").write_text(json.dumps(dict(meta=meta, rows=rows), indent=1))
-    head = f"Device: {plat} ({meta['cpu']}, jax {meta['jax']}), maps grown at the {args.preset} preset (up to {args.nodes} nodes), {args.steps} L-BFGS-B iterations a node; `{meta['command']}`"
+    head = f"Device: {plat} ({meta['cpu']}, jax {meta['jax_version']}), maps grown at the {args.preset} preset (up to {args.nodes} nodes), {args.steps} L-BFGS-B iterations a node; `{meta['command']}`"
     (out / f"map_reference_{plat}.md").write_text(head + "\n\n" + md + "\n")
 
 

@@ -59,7 +59,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+if str(ROOT / "benchmarks") not in sys.path:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from _host import host_info  # noqa: E402  (benchmarks/ is on the path from here)
 
 # ------------------------------------------------------------- C MuJoCo peer
 # Module-level so that a spawned pool's workers can import them without JAX.
@@ -468,10 +471,8 @@ def main(argv=None) -> dict:
         platform=plat,
         batches=batches,
         repeats=args.repeats,
-        cpu_count=os.cpu_count(),
-        cpu=platform.processor() or platform.machine(),
+        **host_info(),
         python=platform.python_version(),
-        jax_version=jax.__version__,
         mujoco_version=mujoco.__version__,
         xla_flags=os.environ.get("XLA_FLAGS", ""),
         compilation_cache=str(jax.config.jax_compilation_cache_dir) if args.use_cache else None,
