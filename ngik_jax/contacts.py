@@ -60,7 +60,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from ngik_jax import convex
+from ngik_jax import broadphase, convex
 
 __all__ = ["PairTable", "build_pair_table", "distances", "pair_distances", "pair_kind", "geom_supported"]
 
@@ -215,6 +215,29 @@ def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict,
     return {}
 
 
+def _capsule_table(g: dict, ga: np.ndarray, gb: np.ndarray, hulls: dict) -> dict:
+    """The bounding capsules of a GJK kind's core shapes (:func:`ngik_jax.broadphase.bounding_capsule`).
+
+    Each capsule as a segment ``p0 + s d`` (s in [0, 1]) and a radius, A's and
+    B's each in its own geom's frame: ``a0``, ``da``, ``b0``, ``db`` (n, 3),
+    ``la``, ``lb`` (n,) the squared lengths, ``rad`` (n,) the two radii summed.
+    """
+    out = {k: [] for k in ("a0", "da", "b0", "db", "rad")}
+    for i in range(len(ga)):
+        rad = 0.0
+        for side, geom in (("a", ga[i]), ("b", gb[i])):
+            shape = g[f"shape_{side}"]
+            c, ax, half, r = broadphase.bounding_capsule(shape, g[f"p{side}"], i, hulls.get(int(geom)))
+            out[f"{side}0"].append(c - half * ax)
+            out[f"d{side}"].append(2.0 * half * ax)
+            rad += r
+        out["rad"].append(rad)
+    cap = {k: np.asarray(v, np.float32) for k, v in out.items()}
+    cap["la"] = np.sum(cap["da"].astype(np.float64) ** 2, 1).astype(np.float32)
+    cap["lb"] = np.sum(cap["db"].astype(np.float64) ** 2, 1).astype(np.float32)
+    return cap
+
+
 def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) -> PairTable:
     """Group the declared pairs by distance kind.
 
@@ -270,6 +293,8 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
                     pb=_shape_params(m, gb, sb, hulls, cells),
                     iters=GJK_ITERATIONS["curved" if {sa, sb} & set(_CURVED) else "flat"],
                 )
+                kinds[k]["cap"] = _capsule_table(kinds[k], ga, gb, hulls)
+                kinds[k]["real"] = np.arange(len(idx)) < len(groups[k])  # the rest pad to a whole number of lanes
     order = np.concatenate([g["idx"] for g in kinds.values()]) if kinds else np.zeros(0, np.int32)
     perm = np.zeros(len(geom1), np.int32)
     # reversed, so that a padded pair's first (real) position wins
@@ -503,7 +528,136 @@ def _ellipsoid_kind(kind: str, g: dict, pos, zax, axes, take, cst):
     return d - cst(g["rad_a"])
 
 
-def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int) -> list:
+def _relative_poses(groups: list[dict], pos, axes, take):
+    """Each group's B pose in A's frame: lists of ``Rr`` (3 x 3 nested lists) and ``cr`` (3 arrays)."""
+    Rrs, crs = [], []
+    for g in groups:
+        Rr, cr = _relative_pose(g, pos, axes, take)
+        Rrs.append(Rr)
+        crs.append(cr)
+    return Rrs, crs
+
+
+def _capsule_bound(cap: dict, Rr, cr, cst):
+    """A lower bound on the core shapes' distance: their bounding capsules' (B's moved into A's frame)."""
+    a0 = tuple(cst(cap["a0"][:, i]) for i in range(3))
+    da = tuple(cst(cap["da"][:, i]) for i in range(3))
+    bl0 = [cst(cap["b0"][:, j]) for j in range(3)]
+    bld = [cst(cap["db"][:, j]) for j in range(3)]
+    b0 = tuple(cr[i] + Rr[i][0] * bl0[0] + Rr[i][1] * bl0[1] + Rr[i][2] * bl0[2] for i in range(3))
+    db = tuple(Rr[i][0] * bld[0] + Rr[i][1] * bld[1] + Rr[i][2] * bld[2] for i in range(3))
+    return _seg_seg(a0, da, cst(cap["la"]), b0, db, cst(cap["lb"])) - cst(cap["rad"])
+
+
+def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
+    """GJK on the groups' concatenated pairs (or lanes): ``((dist, gap, v, b_local), offsets)``.
+
+    ``lane`` is None (the pairs' host constants, shaped by ``cst``) or, per
+    group, ``(pa, pb)``: the constants that differ by pair, gathered per lane
+    by the broad phase (:func:`_lane_params`); they travel in GJK's loop
+    state, the shared ones (a mesh's table) stay host constants.
+    """
+    sizes = [int(np.shape(cr[0])[0]) for cr in crs]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+
+    def cat(parts):
+        return parts[0] if len(parts) == 1 else jnp.concatenate(parts)
+
+    Rr = [[cat([R[i][j] for R in Rrs]) for j in range(3)] for i in range(3)]
+    cr = tuple(cat([c[i] for c in crs]) for i in range(3))
+    lane = [({}, {}) for _ in groups] if lane is None else list(lane)
+
+    def per_kind(lane_params, u, which):
+        """Each kind's support along its slice of ``u``, concatenated."""
+        side = 0 if which == "a" else 1
+        out = []
+        for k, g in enumerate(groups):
+            sl = slice(int(offsets[k]), int(offsets[k + 1]))
+            p = {**g[f"p{which}"], **lane_params[k][side]}
+            out.append(convex.support(g[f"shape_{which}"], p, tuple(x[sl] for x in u), cst, nb))
+        return tuple(cat([o[i] for o in out]) for i in range(3))
+
+    def support_a(data, u):
+        return per_kind(data[2], u, "a")
+
+    def support_b(data, u):
+        Rr, cr, lane_params = data
+        ub = tuple(Rr[0][j] * u[0] + Rr[1][j] * u[1] + Rr[2][j] * u[2] for j in range(3))
+        s = per_kind(lane_params, ub, "b")
+        return tuple(cr[i] + Rr[i][0] * s[0] + Rr[i][1] * s[1] + Rr[i][2] * s[2] for i in range(3)), s
+
+    iters = max(g["iters"] for g in groups)
+    return convex.gjk(support_a, support_b, (Rr, cr, lane), tuple(-x for x in cr), iters), offsets
+
+
+def _distance_jvp(dist, v, bl, dRr, dcr):
+    """The tangent of a GJK distance: the normal's component of B's witness point's motion (in A's frame).
+
+    With the witness points held fixed in their bodies, the distance changes
+    by ``-v . (dcr + dRr b_local) / |v|``: closed form, not differentiated
+    through the iterations.
+    """
+    vv = _dot(v, v)
+    inv = jnp.where(vv > 1e-30, 1.0 / jnp.sqrt(jnp.where(vv > 1e-30, vv, 1.0)), 0.0)
+    move = tuple(dcr[i] + dRr[i][0] * bl[0] + dRr[i][1] * bl[1] + dRr[i][2] * bl[2] for i in range(3))
+    return -_dot(v, move) * inv
+
+
+def _lane_params(p: dict) -> dict:
+    """A shape's constants that differ by pair, gathered per lane by the broad phase (the rest stays on the host)."""
+    # a mesh with a table reads only the table (shared) and its row ``base``; without one, its vertices
+    skip = {"cells", "table"} | ({"verts"} if "cells" in p else set())
+    return {n: v for n, v in p.items() if n not in skip}
+
+
+def _gjk_exact_near(groups: list[dict], Rrs, crs, masks):
+    """GJK distances on the lanes of ``masks`` only (zeros elsewhere), through the broad phase's compacted buffer.
+
+    Every array is (n_k, *batch); the lanes are flattened pair-major, so lane
+    ``l`` is pair ``l // prod(batch)``. Differentiated in closed form
+    (:func:`_distance_jvp`).
+    """
+    shapes = [np.shape(cr[0]) for cr in crs]
+    flat = [
+        (
+            [[jnp.broadcast_to(R[i][j], s).reshape(-1) for j in range(3)] for i in range(3)],
+            tuple(jnp.broadcast_to(c[i], s).reshape(-1) for i in range(3)),
+        )
+        for R, c, s in zip(Rrs, crs, shapes)
+    ]
+    per_pair = [int(np.prod(s[1:], dtype=int)) for s in shapes]
+    consts = [(_lane_params(g["pa"]), _lane_params(g["pb"])) for g in groups]
+    f32 = jax.ShapeDtypeStruct((), jnp.float32)
+    one = {"dist": f32, "v": (f32,) * 3, "bl": (f32,) * 3}
+
+    def narrow(got, cons):
+        (dist, _, v, bl), off = _gjk_run(groups, [g[0] for g in got], [g[1] for g in got], cons, lambda c: c, 0)
+        return [
+            {"dist": dist[a:b], "v": tuple(x[a:b] for x in v), "bl": tuple(x[a:b] for x in bl)}
+            for a, b in zip(off[:-1], off[1:])
+        ]
+
+    def run(flat, masks):
+        return broadphase.compute_where(
+            [m.reshape(-1) for m in masks], flat, consts, per_pair, narrow, [one] * len(groups)
+        )
+
+    @jax.custom_jvp
+    def exact(flat, masks):
+        return [o["dist"] for o in run(flat, masks)]
+
+    @exact.defjvp
+    def _exact_jvp(primals, tangents):
+        flat, masks = primals
+        outs = run(flat, masks)
+        return [o["dist"] for o in outs], [
+            _distance_jvp(o["dist"], o["v"], o["bl"], *t) for o, t in zip(outs, tangents[0])
+        ]
+
+    return [d.reshape(s) for d, s in zip(exact(flat, masks), shapes)]
+
+
+def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int, contact_range=None) -> list:
     """Signed distances of GJK kinds: shape A against shape B, in A's frame.
 
     B's pose relative to A (rotation ``Rr = R_A^T R_B``, centre ``cr``) is
@@ -513,81 +667,42 @@ def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int) -> list:
     GJK loop over their concatenated pairs (each kind's support functions on
     its slice): XLA compiles the loop once, not once per kind.
 
+    With a ``contact_range`` (m, a scalar, may be traced) the broad phase
+    (:mod:`ngik_jax.broadphase`) bounds every pair by its bounding capsules
+    and runs GJK only where the bound is under the range; elsewhere the
+    bound is reported (a lower bound, at least the range).
+
     Returns:
       One (n_kind, *batch) array per group.
     """
-    Rrs, crs, sizes = [], [], []
-    for g in groups:
-        ga, gb = g["ga"], g["gb"]
-        cA = tuple(take(c, ga) for c in pos)
-        cB = tuple(take(c, gb) for c in pos)
-        RB = [[take(axes(i, j), gb) for j in range(3)] for i in range(3)]
-        diff = _sub(cB, cA)
-        if g["shape_a"] == "point":  # no orientation: world axes at A's centre
-            Rr, cr = RB, diff
-        else:
-            RA = [[take(axes(i, j), ga) for j in range(3)] for i in range(3)]
-            Rr = [[sum(RA[k][i] * RB[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-            cr = tuple(sum(RA[k][i] * diff[k] for k in range(3)) for i in range(3))
-        Rrs.append(Rr)
-        crs.append(cr)
-        sizes.append(len(ga))
-    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    Rrs, crs = _relative_poses(groups, pos, axes, take)
+    radii = [cst(g["rad_a"] + g["rad_b"]) for g in groups]
+    if contact_range is not None:
+        bounds = [_capsule_bound(g["cap"], Rr, cr, cst) for g, Rr, cr in zip(groups, Rrs, crs)]
+        # padded rows (copies of a kind's first pair) are never computed
+        masks = [(b - r < contact_range) & cst(g["real"]) for g, b, r in zip(groups, bounds, radii)]
+        exact = _gjk_exact_near(groups, Rrs, crs, masks)
+        return [jnp.where(m, e, b) - r for m, e, b, r in zip(masks, exact, bounds, radii)]
 
-    def cat(parts):
-        return parts[0] if len(parts) == 1 else jnp.concatenate(parts)
-
-    Rr = [[cat([R[i][j] for R in Rrs]) for j in range(3)] for i in range(3)]
-    cr = tuple(cat([c[i] for c in crs]) for i in range(3))
-
-    def per_kind(u, which):
-        """Each kind's support along its slice of ``u``, concatenated."""
-        out = []
-        for k, g in enumerate(groups):
-            sl = slice(int(offsets[k]), int(offsets[k + 1]))
-            out.append(
-                convex.support(g[f"shape_{which}"], g[f"p{which}"], tuple(x[sl] for x in u), lambda c, k=k: cst(c), nb)
-            )
-        return tuple(cat([o[i] for o in out]) for i in range(3))
-
-    def support_a(data, u):
-        return per_kind(u, "a")
-
-    def support_b(data, u):
-        Rr, cr = data
-        ub = tuple(Rr[0][j] * u[0] + Rr[1][j] * u[1] + Rr[2][j] * u[2] for j in range(3))
-        s = per_kind(ub, "b")
-        return tuple(cr[i] + Rr[i][0] * s[0] + Rr[i][1] * s[1] + Rr[i][2] * s[2] for i in range(3)), s
-
-    iters = max(g["iters"] for g in groups)
-
-    def run(Rr, cr):
-        return convex.gjk(support_a, support_b, (Rr, cr), tuple(-x for x in cr), iters)
-
-    # Differentiated in closed form (not through the iterations): with the
-    # witness points held fixed in their bodies, the distance changes by the
-    # normal's component of B's witness point's motion (in A's frame).
     @jax.custom_jvp
-    def dist_fn(Rr, cr):
-        return run(Rr, cr)[0]
+    def dist_fn(Rrs, crs):
+        return _gjk_run(groups, Rrs, crs, None, cst, nb)[0][0]
 
     @dist_fn.defjvp
     def _dist_jvp(primals, tangents):
-        Rr, cr = primals
-        dRr, dcr = tangents
-        dist, _, v, bl = run(Rr, cr)
-        vv = _dot(v, v)
-        inv = jnp.where(vv > 1e-30, 1.0 / jnp.sqrt(jnp.where(vv > 1e-30, vv, 1.0)), 0.0)
-        move = tuple(dcr[i] + dRr[i][0] * bl[0] + dRr[i][1] * bl[1] + dRr[i][2] * bl[2] for i in range(3))
-        return dist, -_dot(v, move) * inv
+        (dist, _, v, bl), _ = _gjk_run(groups, *primals, None, cst, nb)
+        dRrs, dcrs = tangents
+        cat = lambda parts: parts[0] if len(parts) == 1 else jnp.concatenate(parts)
+        dRr = [[cat([R[i][j] for R in dRrs]) for j in range(3)] for i in range(3)]
+        dcr = tuple(cat([c[i] for c in dcrs]) for i in range(3))
+        return dist, _distance_jvp(dist, v, bl, dRr, dcr)
 
-    dist = dist_fn(Rr, cr)
-    radii = np.concatenate([g["rad_a"] + g["rad_b"] for g in groups])
-    dist = dist - cst(radii)
-    return [dist[int(offsets[k]) : int(offsets[k + 1])] for k in range(len(groups))]
+    dist = dist_fn(Rrs, crs)
+    offsets = np.concatenate([[0], np.cumsum([len(g["ga"]) for g in groups])])
+    return [dist[int(offsets[k]) : int(offsets[k + 1])] - radii[k] for k in range(len(groups))]
 
 
-def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb: int = 0):
+def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb: int = 0, contact_range=None):
     """Signed distances of the declared pairs, from geom poses in any layout.
 
     The arithmetic of :func:`pair_distances`, written once for both layouts:
@@ -604,6 +719,12 @@ def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb:
       take: ``take(a, ids)`` -> ``a[ids]`` along the geom axis.
       max_dist: distances are clipped above at this value (m).
       nb: number of batch axes (last).
+      contact_range: None (every distance exact, up to ``max_dist``) or the
+        distance (m; a scalar, may be traced) beyond which the caller needs no
+        exact value: the broad phase (:mod:`ngik_jax.broadphase`) then runs the
+        GJK kinds' narrow phase only on pairs whose bounding capsules come
+        closer than it, and reports a lower bound of at least the range for
+        the others. The closed-form kinds are always exact.
 
     Returns:
       (npair, *batch) signed distances (m), in declared order.
@@ -624,7 +745,8 @@ def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb:
     gjk_out = {}
     for iters in sorted({g["iters"] for k, g in table.kinds.items() if k.startswith("gjk_")}):
         names = [k for k, g in table.kinds.items() if k.startswith("gjk_") and g["iters"] == iters]
-        gjk_out.update(zip(names, _gjk_kinds([table.kinds[k] for k in names], pos, axes, take, cst, nb)))
+        groups = [table.kinds[k] for k in names]
+        gjk_out.update(zip(names, _gjk_kinds(groups, pos, axes, take, cst, nb, contact_range)))
     parts = []
     for kind, g in table.kinds.items():
         if kind in _KINDS:
@@ -658,7 +780,7 @@ def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb:
     return out if table.perm is None else out[table.perm]
 
 
-def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
+def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0, contact_range=None):
     """Signed distances of the declared pairs for one posture.
 
     Args:
@@ -666,6 +788,7 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
       geom_pos: (ngeom, 3) geom positions (m).
       geom_rot: (ngeom, 3, 3) geom rotation matrices (columns: the geom's axes).
       max_dist: distances are clipped above at this value (m).
+      contact_range: see :func:`distances`.
 
     Returns:
       (npair,) signed distances (m, negative: penetration), in declared order.
@@ -690,4 +813,4 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0):
 
     pos = tuple(geom_pos[:, i] for i in range(3))
     zax = tuple(geom_rot[:, i, 2] for i in range(3))
-    return distances(table, pos, zax, lambda i, j: geom_rot[:, i, j], take, max_dist).astype(dtype)
+    return distances(table, pos, zax, lambda i, j: geom_rot[:, i, j], take, max_dist, 0, contact_range).astype(dtype)

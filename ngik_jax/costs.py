@@ -83,6 +83,14 @@ class Term:
         stand-in with ``fn``'s signature that the polish follows instead
         (e.g. the collision term's penetration depth); the polish still
         judges every step by ``fn`` itself.
+      contact_range: for a term that reads contact distances, the distance
+        (m) beyond which its value (and its surrogate's) no longer depends on
+        a pair's distance, as ``contact_range(params) -> scalar`` (params may
+        be traced), e.g. the collision term's margin plus its barrier width.
+        The kinematics then computes exact distances only up to the largest
+        range of a cost's terms (:mod:`ngik_jax.broadphase`); farther pairs
+        report a lower bound that is itself beyond the range. None (the
+        default for a user's term): every distance exact.
 
     Build terms with the constructors of this module or :func:`term`, not
     directly.
@@ -96,6 +104,7 @@ class Term:
     spec: dict = field(default_factory=dict)
     differentiable: bool = False
     surrogate: TermFn | None = None
+    contact_range: Callable[[Any], Any] | None = None
 
     @property
     def gradient_fn(self) -> TermFn | None:
@@ -154,6 +163,7 @@ def term(
     spec: dict | None = None,
     differentiable: bool = False,
     surrogate: TermFn | None = None,
+    contact_range: float | Callable[[Any], Any] | None = None,
 ) -> Term:
     """Wrap a user's function as a cost term.
 
@@ -172,6 +182,10 @@ def term(
       surrogate: a smooth stand-in for a non-differentiable ``fn`` (same
         signature) that the polish differentiates instead; not with
         ``differentiable=True``.
+      contact_range: with ``needs_contacts``, the distance (m, >= 0) beyond
+        which ``fn`` no longer depends on a pair's distance, or a function of
+        ``params`` giving it (see :attr:`Term.contact_range`); None: ``fn``
+        reads every distance exactly.
 
     Example:
       >>> import jax.numpy as jnp, ngik_jax as nj
@@ -188,6 +202,9 @@ def term(
         raise InvalidParameterError(f"a term's surrogate must be a callable, got {type(surrogate).__name__}")
     if surrogate is not None and differentiable:
         raise InvalidParameterError("a differentiable term needs no surrogate: give one or the other")
+    if contact_range is not None and not callable(contact_range):
+        reach = checks.check_float(contact_range, "contact_range", minimum=0.0)
+        contact_range = lambda params: reach  # noqa: E731
     return Term(
         fn,
         params,
@@ -197,6 +214,7 @@ def term(
         spec or {"kind": "custom", "fn": getattr(fn, "__qualname__", repr(fn))},
         bool(differentiable),
         surrogate,
+        contact_range,
     )
 
 
@@ -253,6 +271,25 @@ class Cost:
     def needs_contacts(self) -> bool:
         """Whether some term reads contact distances (the kinematics must compute them)."""
         return any(t.needs_contacts for t in self._terms.values())
+
+    def contact_range(self, params: Mapping[str, Any] | None = None):
+        """The largest contact distance (m) any term reads exactly, for these params (default the cost's own).
+
+        What :func:`~ngik_jax.forward` needs as its ``contact_range``: the
+        maximum of the terms' :attr:`Term.contact_range` over the terms that
+        read contacts (a scalar, traced where the params are), or None when
+        one of them declares none (every distance must then be exact) or no
+        term reads contacts.
+        """
+        params = self.params if params is None else params
+        reading = [(n, t) for n, t in self._terms.items() if t.needs_contacts]
+        if not reading or any(t.contact_range is None for _, t in reading):
+            return None
+        out = None
+        for n, t in reading:
+            r = jnp.asarray(t.contact_range(params[n]), jnp.float32)
+            out = r if out is None else jnp.maximum(out, r)
+        return out
 
     @property
     def differentiable_names(self) -> tuple[str, ...]:
@@ -745,6 +782,8 @@ def collision(
         needs_contacts=True,
         spec=spec,
         surrogate=surrogate if (width > 0 or float(params["depth_weight"]) > 0) else None,
+        # count, depth and barrier are all flat for pairs farther than margin + width
+        contact_range=lambda p: p["margin"] + width,
     )
 
 

@@ -27,6 +27,7 @@ from ngik_jax import treefk
 from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.checks import (
     check_bool,
+    check_float,
     check_robot,
     check_shape,
     check_world,
@@ -124,7 +125,9 @@ def _mjx_contact_map(robot, d0) -> np.ndarray | None:
     return np.array([lookup.get((min(a, b), max(a, b)), -1) for a, b in geoms], dtype=np.int32)
 
 
-def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool = True) -> Poses:
+def forward(
+    robot, q: jax.Array, world: World | None = None, *, contacts: bool = True, contact_range: Any = None
+) -> Poses:
     """Kinematics (and contact distances) of one motor-space posture.
 
     Args:
@@ -132,6 +135,13 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
       q: (n_motors,) posture in motor space (radians / meters).
       world: poses of the movable objects; default :func:`default_world`.
       contacts: compute the declared pairs' distances (the expensive part).
+      contact_range: None (every distance exact, up to 1 m), or the distance
+        (m; a scalar, may be traced) up to which the caller needs exact
+        distances: with the robot's broad phase on (``load_robot(...,
+        broad_phase=True)``, the default) pairs whose bounding capsules are
+        farther apart than this report a lower bound of at least this
+        instead of their exact distance (:mod:`ngik_jax.broadphase`). A cost
+        passes the largest range its terms read (:attr:`Cost.contact_range`).
 
     Returns:
       The :class:`Poses` of ``q``.
@@ -146,6 +156,9 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
     q, world = _check_call(robot, q, world, contacts, batch=False)
     npair = robot.npair
     want = contacts and npair > 0
+    if contact_range is not None and not getattr(robot, "broad_phase", True):
+        contact_range = None
+    rng = () if contact_range is None else (jnp.asarray(contact_range, jnp.float32),)
     st = _state(robot, contacts=want)
     q = jnp.asarray(q, jnp.float32)
     qpos = coupled_qpos(robot.coupling, q, st["A"], st["b"], xp=jnp)
@@ -157,15 +170,18 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
         if want and st["table"] is not None:  # the contacts run inside the tree pass, in its layout
             table = st["table"]
 
-            def extra(gpos, grot, take, nb):  # contacts in the tree pass's own (batch-last) layout
-                return distances(table, gpos, [grot[i][2] for i in range(3)], lambda i, j: grot[i][j], take, nb=nb)
+            def extra(gpos, grot, take, nb, *r):  # contacts in the tree pass's own (batch-last) layout
+                zax = [grot[i][2] for i in range(3)]
+                return distances(
+                    table, gpos, zax, lambda i, j: grot[i][j], take, nb=nb, contact_range=r[0] if r else None
+                )
 
         outs = treefk.kinematics(
             tree,
             q if tree.reads == "motors" else qpos,
             jnp.asarray(world.mocap_pos, jnp.float32),
             jnp.asarray(world.mocap_quat, jnp.float32),
-            *(() if extra is None else (extra, npair)),
+            *(() if extra is None else (extra, npair, rng)),
         )
         xpos, xmat, site_pos, site_mat, geom_pos, geom_mat = outs[:6]
         if extra is not None:
@@ -189,7 +205,7 @@ def forward(robot, q: jax.Array, world: World | None = None, *, contacts: bool =
         if not want:
             dist = jnp.zeros((npair,), jnp.float32)
         elif st["table"] is not None:
-            dist = pair_distances(st["table"], geom_pos, geom_mat)
+            dist = pair_distances(st["table"], geom_pos, geom_mat, contact_range=rng[0] if rng else None)
         else:
             dist = _mjx_pair_distances(st, robot, qpos, world, d)
     return Poses(
@@ -260,8 +276,13 @@ def evaluation_bytes(robot, contacts: bool = True) -> int:
     return 4 * 2 * int(floats)
 
 
-def make_forward(robot, *, contacts: bool = True):
+def make_forward(robot, *, contacts: bool = True, contact_range: float | None = None):
     """A jitted, population-batched kinematics function.
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot`.
+      contacts: compute the declared pairs' distances.
+      contact_range: see :func:`forward` (None: every distance exact).
 
     Returns:
       ``fk(Q (batch, n_motors), world) -> Poses`` with a leading batch axis;
@@ -271,10 +292,12 @@ def make_forward(robot, *, contacts: bool = True):
     """
     check_robot(robot)
     check_bool(contacts, "contacts")
+    if contact_range is not None:
+        contact_range = check_float(contact_range, "contact_range", minimum=0.0)
 
     @jax.jit
     def jitted(Q: Any, world: World) -> Poses:
-        return jax.vmap(lambda q: forward(robot, q, world, contacts=contacts))(Q)
+        return jax.vmap(lambda q: forward(robot, q, world, contacts=contacts, contact_range=contact_range))(Q)
 
     @functools.wraps(jitted)
     def fk(Q: Any, world: World | None = None) -> Poses:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ngik_jax import contacts as _contacts
 from ngik_jax._mjx import mjx as _load_mjx
-from ngik_jax.checks import check_array
+from ngik_jax.checks import check_array, check_bool
 from ngik_jax.errors import (
     InvalidParameterError,
     ModelError,
@@ -163,6 +163,10 @@ class Robot:
         change their relative pose (see :func:`load_robot`).
       notes: why any part runs on MJX's slower path, and what it costs
         (empty on the fast path).
+      broad_phase: a cost computes the exact distances of the GJK pair kinds
+        only for pairs whose bounding capsules come within the largest
+        distance its terms read (:mod:`ngik_jax.broadphase`); False: every
+        pair exactly, always.
 
     Example:
       >>> import numpy as np, ngik_jax as nj
@@ -192,6 +196,7 @@ class Robot:
     _mjx: Any = field(default=None, repr=False)
     dropped_pairs: ContactPairs | None = field(default=None, repr=False)
     notes: tuple[str, ...] = ()
+    broad_phase: bool = True
 
     # ----------------------------------------------------------- sizes
     @property
@@ -694,6 +699,7 @@ def load_robot(
     name: str | None = None,
     contacts: str = "auto",
     kinematics: str = "auto",
+    broad_phase: bool = True,
 ) -> Robot:
     """Load a robot from an MJCF/URDF file, an XML string or a ``mujoco.MjModel``.
 
@@ -732,6 +738,9 @@ def load_robot(
         :class:`~ngik_jax.errors.SlowPathWarning` that names the geoms).
       kinematics: ``"tree"`` (the library's level-parallel pass: hinge, slide,
         ball and free joints), ``"mjx"`` or ``"auto"`` (tree).
+      broad_phase: cull far pairs before the exact distances (default True,
+        see :attr:`Robot.broad_phase`); False for the exact narrow phase on
+        every pair, e.g. to measure what the broad phase saves.
 
     The contact pairs are MuJoCo's (``<pair>`` elements, then the
     contype/conaffinity-filtered geom pairs without parent-child pairs and
@@ -916,6 +925,7 @@ def load_robot(
         _frame_index=index,
         dropped_pairs=dropped,
         notes=tuple(notes),
+        broad_phase=check_bool(broad_phase, "broad_phase"),
     )
     for note in notes:
         warnings.warn(f"robot {robot_name!r}: {note}", SlowPathWarning, stacklevel=2)

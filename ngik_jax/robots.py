@@ -25,13 +25,14 @@ TWO_LINK_ARM = "toy/two_link_arm.xml"
 """The two-link arm's MJCF file, relative to the models folder (``robots.models.path`` gives its path)."""
 
 
-def icub(scene: str = "table", *, contacts: str = "auto") -> Robot:
+def icub(scene: str = "table", *, contacts: str = "auto", broad_phase: bool = True) -> Robot:
     """The 41-DOF iCub upper body with its motor coupling, limits and home posture.
 
     Args:
       scene: one of :data:`ICUB_SCENES` (``"empty"``, ``"table"``, ``"box"``,
         ``"loop"``, ``"obstacle"``).
       contacts: ``"auto"``, ``"primitive"`` or ``"mjx"`` (see :func:`load_robot`).
+      broad_phase: see :func:`load_robot`.
 
     Returns:
       The :class:`~ngik_jax.Robot`; its world objects are mocap bodies that can
@@ -50,6 +51,7 @@ def icub(scene: str = "table", *, contacts: str = "auto") -> Robot:
         velocity_limits=icub_constants.VELOCITY_LIMITS,
         name=f"{icub_constants.MODEL_NAME}/{scene}",
         contacts=contacts,
+        broad_phase=broad_phase,
     )
 
 

@@ -40,7 +40,7 @@ from ngik_jax.optimizers import (
 from ngik_jax.optimizers.driver import _MAX_EVALS
 from ngik_jax.optimizers.refine import Refine
 from ngik_jax.optimizers.xnes import default_learning_rate
-from ngik_jax.polish import PolishResult, polish, polish_settings, worst_case_evals
+from ngik_jax.polish import CLEARANCE_ACTIVE, PolishResult, polish, polish_settings, worst_case_evals
 from ngik_jax.sharding import BatchPlacement
 from ngik_jax.world import World, default_world
 
@@ -324,7 +324,8 @@ class Solver:
 
     # ------------------------------------------------------------ device side
     def _evaluate(self, q, problem: Problem):
-        poses = forward(self.robot, q, problem.world, contacts=self.cost.needs_contacts)
+        reach = self.cost.contact_range(problem.params)
+        poses = forward(self.robot, q, problem.world, contacts=self.cost.needs_contacts, contact_range=reach)
         return self.cost.evaluate(poses, q, problem.world, problem.params, problem.weights)
 
     def objective(self, X, problem: Problem):
@@ -348,13 +349,19 @@ class Solver:
 
     def _gradient_objective(self, q, problem: Problem):
         """The differentiable part's total at one posture (what the polish differentiates)."""
-        poses = forward(self.robot, q, problem.world, contacts=self._smooth.needs_contacts)
+        reach = self._smooth.contact_range(problem.params)
+        poses = forward(self.robot, q, problem.world, contacts=self._smooth.needs_contacts, contact_range=reach)
         return self._smooth.evaluate(poses, q, problem.world, problem.params, problem.weights).total
 
     def _polish(self, x, value, problem: Problem, settings) -> PolishResult:
         # the Newton polish slides along near contacts where a hard term reads them
         near = settings.method == "newton" and any(t.hard and t.needs_contacts for t in self.cost.terms.values())
-        clearances = (lambda q: forward(self.robot, q, problem.world).contact_dist) if near else None
+        # only clearances under CLEARANCE_ACTIVE steer it, and a finite-difference step moves a distance
+        # by far less than as much again: exact distances up to twice that are all it reads
+        reach = 2.0 * CLEARANCE_ACTIVE
+        clearances = (
+            (lambda q: forward(self.robot, q, problem.world, contact_range=reach).contact_dist) if near else None
+        )
         return polish(
             settings,
             lambda X: self._objective_with_terms(X, problem)[1],

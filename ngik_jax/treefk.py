@@ -543,14 +543,15 @@ def _core(tree: TreeModel, x, mocap_pos, mocap_quat, nb: int):
     return frames(tree.body), frames(tree.site), frames(tree.geom)
 
 
-def _assemble(frames, nb: int, extra=None):
+def _assemble(frames, nb: int, extra=None, extra_args=()):
     """(pos, mat) lists of (n, *batch) arrays -> ((*batch, n, 3), (*batch, n, 3, 3)).
 
-    ``extra(geom_pos, geom_rot, take, nb)`` (optional) computes more outputs
-    ((k, *batch) arrays) from the geom poses in this layout; they are appended.
+    ``extra(geom_pos, geom_rot, take, nb, *extra_args)`` (optional) computes
+    more outputs ((k, *batch) arrays) from the geom poses in this layout; they
+    are appended.
     """
     out = []
-    more = () if extra is None else (extra(frames[2][0], frames[2][1], lambda a, ids: a[ids], nb),)
+    more = () if extra is None else (extra(frames[2][0], frames[2][1], lambda a, ids: a[ids], nb, *extra_args),)
     for pos, mat in frames:
         P = jnp.stack(pos, -1)  # (n, *batch, 3)
         M = jnp.stack([jnp.stack(rowv, -1) for rowv in mat], -2)  # (n, *batch, 3, 3)
@@ -561,8 +562,8 @@ def _assemble(frames, nb: int, extra=None):
     return tuple(out) + tuple(jnp.moveaxis(a, 0, nb) if nb else a for a in more)
 
 
-def _plain(tree, x, mocap_pos, mocap_quat, extra=None):
-    return _assemble(_core(tree, x, mocap_pos, mocap_quat, 0), 0, extra)
+def _plain(tree, x, mocap_pos, mocap_quat, extra=None, extra_args=()):
+    return _assemble(_core(tree, x, mocap_pos, mocap_quat, 0), 0, extra, extra_args)
 
 
 def _under_vmap(args) -> bool:
@@ -574,7 +575,7 @@ def _under_vmap(args) -> bool:
     return any(isinstance(a, BatchTracer) for a in args)
 
 
-def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size=None):
+def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size=None, extra_args=()):
     """Body, site and geom poses of one posture.
 
     Written for one posture; under ``jax.vmap`` a custom batching rule runs
@@ -595,6 +596,9 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
         (k,) array per posture (the contact distances, see
         :func:`ngik_jax.contacts.distances`).
       extra_size: ``k``, when known (saves tracing the unbatched graph under vmap).
+      extra_args: arrays handed to ``extra`` after ``nb`` (e.g. the contact
+        range): arguments, not closed over, so that they may be traced. Under
+        ``jax.vmap`` a batched one has its batch axis last.
 
     Returns:
       ``(xpos (nbody,3), xmat (nbody,3,3), site_pos, site_mat, geom_pos, geom_mat)``,
@@ -603,10 +607,12 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
     dtype = jnp.float32
     args = (jnp.asarray(x, dtype), jnp.asarray(mocap_pos, dtype), jnp.asarray(mocap_quat, dtype))
 
-    def plain(x, mp, mq):
-        return _plain(tree, x, mp, mq, extra)
+    n_args = len(extra_args)
 
-    def shapes_only(x, mp, mq):
+    def plain(x, mp, mq, *ea):
+        return _plain(tree, x, mp, mq, extra, ea)
+
+    def shapes_only(x, mp, mq, *ea):
         # Under vmap only the rule runs, but custom_vmap traces its function
         # first: give it a stand-in of the right shapes instead of the whole graph.
         out = []
@@ -616,24 +622,25 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
             out.append(jnp.zeros((extra_size,), dtype))
         return tuple(out)
 
-    def rule(axis_size, in_batched, x, mp, mq):
+    def rule(axis_size, in_batched, x, mp, mq, *ea):
         # batch axis (0 where batched) moved last; unbatched arguments broadcast
         def last(a, batched):
             return jnp.moveaxis(a, 0, -1) if batched else jnp.broadcast_to(a[..., None], a.shape + (axis_size,))
 
         xb, mpb, mqb = (last(a, bt) for a, bt in zip((x, mp, mq), in_batched))
-        out = _assemble(_core(tree, xb, mpb, mqb, 1), 1, extra)
+        eab = tuple(jnp.moveaxis(a, 0, -1) if bt else a for a, bt in zip(ea, in_batched[3:]))
+        out = _assemble(_core(tree, xb, mpb, mqb, 1), 1, extra, eab)
         return out, (True,) * len(out)
 
     @jax.custom_jvp
-    def f(x, mp, mq):
-        stub = _under_vmap((x, mp, mq)) and (extra is None or extra_size is not None)
+    def f(x, mp, mq, *ea):
+        stub = _under_vmap((x, mp, mq, *ea)) and (extra is None or extra_size is not None)
         fk = jax.custom_batching.custom_vmap(shapes_only if stub else plain)
         fk.def_vmap(rule)
-        return fk(x, mp, mq)
+        return fk(x, mp, mq, *ea)
 
     @f.defjvp
     def _jvp(primals, tangents):
-        return jax.jvp(lambda *a: _plain(tree, *a, extra=extra), primals, tangents)
+        return jax.jvp(lambda *a: _plain(tree, *a[:3], extra, a[3:]), primals, tangents)
 
-    return f(*args)
+    return f(*args, *(jnp.asarray(a) for a in extra_args[:n_args]))

@@ -26,6 +26,7 @@ The checker provides the two adapter signatures of the host-side roadmap:
 
 from __future__ import annotations
 
+import functools
 import numbers
 from collections.abc import Callable, Hashable, Sequence
 from typing import Any
@@ -196,7 +197,12 @@ class EdgeChecker:
 
     # ------------------------------------------------------------ device side
     def _point_ok(self, q, world, params):
-        poses = forward(self.robot, q, world, contacts=True)
+        # exact distances are read up to the margin (the pair check) and the hard terms' range
+        ranges = [jnp.float32(self.margin)] if self.check_pairs else []
+        if self.hard is not None and self.hard.needs_contacts:
+            ranges.append(self.hard.contact_range(params))
+        reach = None if not ranges or any(r is None for r in ranges) else functools.reduce(jnp.maximum, ranges)
+        poses = forward(self.robot, q, world, contacts=True, contact_range=reach)
         ok = jnp.bool_(True)
         if self.check_pairs:
             ok = ok & jnp.all(poses.contact_dist >= self.margin)

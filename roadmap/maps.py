@@ -172,6 +172,7 @@ def clearance(robot, *, distance: float = 0.01, ignore=(), weight: float = 0.1) 
         weight=weight,
         needs_contacts=True,
         differentiable=True,
+        contact_range=lambda p: p,  # flat beyond the clearance distance
         spec={"kind": "clearance", "distance": float(distance), "ignore": list(ignore)},
     )
 

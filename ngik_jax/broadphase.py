@@ -1,0 +1,210 @@
+"""Broad phase of the contact distances: exact distances only where they matter.
+
+Most declared pairs of a real robot are far apart in most postures (on a
+16-motor bimanual mesh robot 2.9 % of (posture, pair) distances are under
+5 cm), and a cost needs a pair's exact distance only near contact: the
+collision term counts pairs under its margin, a barrier or clearance term
+reads distances up to its width, and beyond that every term is flat. So the
+distances of the expensive pair kinds (GJK on support functions) are computed
+in two phases, in one mechanism for every geom type:
+
+1. **Bound.** Every geom's core shape is enclosed in a *bounding capsule*
+   (:func:`bounding_capsule`, fitted once on the host: the shape itself for
+   points and segments, the exact enclosing capsule of a cylinder or an
+   ellipsoid, a fitted one around a box's corners or a mesh's hull). The
+   distance between two capsules is a closed form (segment-segment distance
+   less the radii) and a lower bound on the shapes' distance, for every
+   (posture, pair) at a few dozen flops.
+2. **Narrow phase on the survivors.** Only the (posture, pair) lanes whose
+   bound is under the *contact range* (the largest distance any term of the
+   cost reads exactly) go through the exact narrow phase. They are compacted
+   on the device into a buffer of fixed capacity (:data:`CAPACITY` of the
+   lanes, :func:`capacity`), gathered with their pairs' constants, computed,
+   and scattered back; when more lanes survive than the buffer holds the
+   next chunk of survivors is computed, and so on (a ``while_loop``), so an
+   overflow costs time, never exactness. The other lanes report their bound:
+   at least the contact range, and never more than the true distance.
+
+Within the contact range the distances are therefore exactly those of the
+full narrow phase; beyond it they are lower bounds that are themselves beyond
+the range, so every term that declares its range (and the hard terms'
+feasibility) has the same value with and without the broad phase.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["CAPACITY", "OVERFLOW", "bounding_capsule", "capacity", "compute_where"]
+
+CAPACITY = 0.25
+"""The narrow phase's buffer, as a fraction of the (posture, pair) lanes of a pair kind.
+
+A chunk of the loop computes this many lanes; a batch whose survivors
+overflow it runs more chunks (exact, slower). The fraction of lanes whose
+bound falls within a 5 cm range is measured by ``benchmarks/real_robots.py``."""
+
+OVERFLOW = 0.125
+"""The chunks that follow the first one when its buffer overflows, as a fraction of the lanes."""
+
+_SLACK = 1e-5
+"""Bounding radii are grown by this (m) and by the same fraction, so float32 rounding never makes a bound too high."""
+
+
+def capacity(n_lanes: int, fraction: float | None = None) -> int:
+    """Lanes a chunk of the narrow phase computes, for ``n_lanes`` lanes: a multiple of 8, at least 8, at most all."""
+    fraction = CAPACITY if fraction is None else fraction
+    if n_lanes <= 8:
+        return max(n_lanes, 1)
+    k = 8 * math.ceil(math.ceil(fraction * n_lanes) / 8)
+    return int(min(max(k, 8), n_lanes))
+
+
+def _fit_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """A capsule enclosing ``points`` (V, 3): ``(centre, unit axis, half length, radius)``.
+
+    For each candidate axis (the points' principal axes and the coordinate
+    axes) the radius is the largest distance from the axis line through the
+    centre of the points' bounding box across it; the segment is then as
+    short as that radius allows (each point ``v`` at axial coordinate ``t``
+    and distance ``p`` from the line is inside when the segment reaches
+    ``t -+ sqrt(r^2 - p^2)``). The capsule of least volume is kept.
+    """
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    centre0 = 0.5 * (P.max(0) + P.min(0))
+    X = P - centre0
+    axes = [np.eye(3)[i] for i in range(3)]
+    if len(P) >= 3:
+        _, _, vt = np.linalg.svd(X - X.mean(0), full_matrices=False)
+        axes += [vt[i] / np.linalg.norm(vt[i]) for i in range(len(vt))]
+    best = None
+    for ax in axes:
+        t = X @ ax
+        perp = X - np.outer(t, ax)
+        # the line's offset across the axis: the middle of the points' extent there
+        e1 = np.cross(ax, [1.0, 0.0, 0.0] if abs(ax[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(ax, e1)
+        u, w = perp @ e1, perp @ e2
+        off = 0.5 * (u.max() + u.min()) * e1 + 0.5 * (w.max() + w.min()) * e2
+        rad = np.linalg.norm(perp - off, axis=1)
+        r = float(rad.max())
+        s = np.sqrt(np.maximum(r * r - rad * rad, 0.0))
+        t_hi = float(np.max(t - s))  # the segment's upper end must reach this
+        t_lo = float(np.min(t + s))  # and its lower end this
+        if t_lo >= t_hi:  # a sphere suffices (any centre in [t_hi, t_lo] holds every point)
+            mid, half = 0.5 * (t_lo + t_hi), 0.0
+        else:
+            mid, half = 0.5 * (t_lo + t_hi), 0.5 * (t_hi - t_lo)
+        vol = math.pi * r * r * 2.0 * half + 4.0 / 3.0 * math.pi * r**3
+        if best is None or vol < best[0]:
+            best = (vol, centre0 + off + mid * ax, ax, half, r)
+    _, c, ax, half, r = best
+    return c, ax, half, r
+
+
+def bounding_capsule(shape: str, p: dict, i: int, hull: np.ndarray | None = None):
+    """A capsule enclosing one geom's core shape, in the geom's frame.
+
+    Args:
+      shape: one of :data:`ngik_jax.convex.SHAPES`.
+      p: the shapes' host constants (see :func:`ngik_jax.convex.support`).
+      i: the geom's row in ``p``.
+      hull: a mesh's hull vertices (V, 3) in the geom's frame.
+
+    Returns:
+      ``(centre (3,), unit axis (3,), half length, radius)`` (m), the radius
+      grown by :data:`_SLACK` so that rounding keeps the bound conservative.
+      Points and segments are their own capsules (radius 0 before the slack:
+      a sphere's or capsule's radius is subtracted by the caller).
+    """
+    z = np.array([0.0, 0.0, 1.0])
+    zero = np.zeros(3)
+    if shape == "point":
+        c, ax, half, r = zero, z, 0.0, 0.0
+    elif shape == "segment":
+        c, ax, half, r = zero, z, float(p["h"][i]), 0.0
+    elif shape == "cylinder":  # the capsule of the same radius and half length holds it
+        c, ax, half, r = zero, z, float(p["h"][i]), float(p["r"][i])
+    elif shape == "ellipsoid":  # semi-axes a >= b >= c: radius b, half length a - b
+        size = np.asarray(p["size"][i], np.float64)
+        order = np.argsort(-size)
+        ax = np.eye(3)[order[0]]
+        a, b = float(size[order[0]]), float(size[order[1]])
+        c, half, r = zero, a - b, b
+    elif shape == "box":
+        size = np.asarray(p["size"][i], np.float64)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
+        c, ax, half, r = _fit_points(corners)
+    elif shape == "mesh":
+        c, ax, half, r = _fit_points(hull)
+    else:
+        raise ValueError(f"unknown shape {shape!r}")
+    return np.asarray(c, np.float64), np.asarray(ax, np.float64), float(half), float(r) * (1.0 + _SLACK) + _SLACK
+
+
+def _order(mask: jax.Array, length: int) -> tuple[jax.Array, jax.Array]:
+    """The indices of ``mask``'s true lanes, first, padded with ``n`` (the lane count) to ``length``; their count."""
+    n = mask.shape[0]
+    pos = jnp.cumsum(mask.astype(jnp.int32)) - 1
+    dest = jnp.where(mask, pos, length)  # false lanes go nowhere
+    order = jnp.full((length,), n, jnp.int32).at[dest].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+    return order, pos[-1] + 1
+
+
+def compute_where(masks, inputs, consts, per_pair, narrow, outputs, fraction: float | None = None):
+    """Run ``narrow`` on the true lanes of ``masks`` only, in chunks of a fixed capacity.
+
+    Several groups of lanes (one per pair kind) are computed together, each
+    with a buffer of its own: a first chunk of :func:`capacity` lanes of each
+    group, always computed; then, only while some group has survivors left
+    (an overflow), a loop over chunks of :data:`OVERFLOW` of the lanes.
+
+    Args:
+      masks: per group a (n_lanes,) bool array, the lanes to compute.
+      inputs: per group a pytree of (n_lanes,) arrays, the lanes' data.
+      consts: per group a pytree of host arrays (n_pairs, ...), the pairs' constants.
+      per_pair: per group the lanes of one pair: lane ``l`` belongs to pair ``l // per_pair``.
+      narrow: ``narrow(inputs, consts) -> outputs``: the lists of the groups'
+        gathered inputs and constants (leading axis the chunk's lanes) to the
+        list of their results (pytrees of arrays with that leading axis).
+      outputs: per group a pytree of ``jax.ShapeDtypeStruct`` of one lane's results.
+      fraction: the first chunk, as a fraction of each group's lanes (default :data:`CAPACITY`).
+
+    Returns:
+      Per group a pytree of (n_lanes, ...) arrays: ``narrow``'s results on the
+      true lanes, zeros elsewhere.
+    """
+    ns = [int(m.shape[0]) for m in masks]
+    k1 = [capacity(n, fraction) for n in ns]
+    k2 = [capacity(n, OVERFLOW) for n in ns]
+    length = [a + b * (-(-max(n - a, 0) // b)) for n, a, b in zip(ns, k1, k2)]
+    orders, counts = zip(*(_order(m, ln) for m, ln in zip(masks, length)))
+
+    def chunk(outs, starts, sizes):
+        lanes = [jax.lax.dynamic_slice(o, (s,), (k,)) for o, s, k in zip(orders, starts, sizes)]
+        safe = [jnp.minimum(ln, n - 1) for ln, n in zip(lanes, ns)]
+        got = [jax.tree.map(lambda a, s=s: a[s], inp) for inp, s in zip(inputs, safe)]
+        pairs = [s // int(b) for s, b in zip(safe, per_pair)]
+        cons = [jax.tree.map(lambda c, pr=pr: jnp.asarray(c)[pr], con) for con, pr in zip(consts, pairs)]
+        res = narrow(got, cons)
+        # padded lanes (index n_lanes) are dropped by the scatter
+        return [
+            jax.tree.map(lambda o, r, ln=ln: o.at[ln].set(r.astype(o.dtype), mode="drop", unique_indices=True), o, r)
+            for o, r, ln in zip(outs, res, lanes)
+        ]
+
+    init = [jax.tree.map(lambda s, n=n: jnp.zeros((n,) + tuple(s.shape), s.dtype), out) for n, out in zip(ns, outputs)]
+    outs = chunk(init, [0] * len(ns), k1)
+    more = jnp.max(jnp.stack([(jnp.maximum(c - a, 0) + b - 1) // b for c, a, b in zip(counts, k1, k2)]))
+
+    def body(state):
+        j, outs = state
+        return j + 1, chunk(outs, [a + j * b for a, b in zip(k1, k2)], k2)
+
+    _, outs = jax.lax.while_loop(lambda s: s[0] < more, body, (jnp.zeros((), jnp.int32), outs))
+    return outs
