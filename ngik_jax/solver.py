@@ -153,8 +153,9 @@ class Solver:
       optimizer_params: dynamic hyperparameters (e.g. ``XNESParams``); the
         defaults: xNES initial sigma 0.4 rad (the paper's) and learning rates
         that grow with the population
-        (:func:`~ngik_jax.optimizers.xnes.population_learning_rate`: 0.15 at
-        300; the paper's 0.0153 with ``eta="paper"``).
+        (:func:`~ngik_jax.optimizers.xnes.population_learning_rate`: 0.3 at
+        300 on the iCub's 41 motors, 0.157 at 48; the paper's 0.0153 with
+        ``eta="paper"``).
       sigma0: the search's initial step size (rad), overriding
         ``optimizer_params`` (xNES ``sigma0``, Nelder-Mead ``initial_step``,
         SIR/SIRD/MH proposal ``sigma``).
