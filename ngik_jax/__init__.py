@@ -66,6 +66,8 @@ _NAMES = {
     "RoadmapFileError": "errors",
     "ShapeError": "errors",
     "SlowPathWarning": "errors",
+    "HomeCollisionWarning": "errors",
+    "NGIKWarning": "errors",
     "UnknownNameError": "errors",
     "Poses": "kinematics",
     "forward": "kinematics",
@@ -98,10 +100,12 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from ngik_jax import collection, costs, optimizers, polish, robots, sharding, tasks
     from ngik_jax.costs import Cost, CostValue, Term, compose
     from ngik_jax.errors import (
+        HomeCollisionWarning,
         InvalidParameterError,
         ModelError,
         ModelMismatchError,
         NGIKError,
+        NGIKWarning,
         PlanningError,
         RoadmapFileError,
         ShapeError,
@@ -135,6 +139,8 @@ __all__ = [
     "RotationMotors",
     "ShapeError",
     "SlowPathWarning",
+    "HomeCollisionWarning",
+    "NGIKWarning",
     "SolveResult",
     "Solver",
     "TaskFn",

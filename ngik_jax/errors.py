@@ -20,7 +20,9 @@ __all__ = [
     "RoadmapFileError",
     "ModelMismatchError",
     "PlanningError",
+    "NGIKWarning",
     "SlowPathWarning",
+    "HomeCollisionWarning",
     "unknown_name",
     "as_float64",
 ]
@@ -61,10 +63,24 @@ class PlanningError(NGIKError, RuntimeError):
     """A planning query cannot be answered (empty map, unreachable goal...)."""
 
 
-class SlowPathWarning(UserWarning):
+class NGIKWarning(UserWarning):
+    """Base class of the library's warnings (``warnings.filterwarnings(..., category=NGIKWarning)``)."""
+
+
+class SlowPathWarning(NGIKWarning):
     """Part of a robot model runs on MJX's general (slow to compile, slow to run) path.
 
     The message names the joints or geoms responsible and what they cost.
+    """
+
+
+class HomeCollisionWarning(NGIKWarning):
+    """A robot's home posture is in collision (C MuJoCo's distances, world objects where the model puts them).
+
+    The message names the penetrating contact pairs. The home posture starts
+    every solve and the home-posture cost pulls towards it, so a home in
+    collision slows every search that must leave it; give ``home=`` (a
+    posture or a keyframe) clear of contacts.
     """
 
 

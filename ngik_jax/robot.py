@@ -29,15 +29,17 @@ from ngik_jax import contacts as _contacts
 from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.checks import check_array
 from ngik_jax.errors import (
+    HomeCollisionWarning,
     InvalidParameterError,
     ModelError,
     ShapeError,
     SlowPathWarning,
+    UnknownNameError,
     as_float64,
     unknown_name,
 )
 
-__all__ = ["Robot", "Coupling", "RotationMotors", "ContactPairs", "load_robot", "coupled_qpos"]
+__all__ = ["Robot", "Coupling", "RotationMotors", "ContactPairs", "load_robot", "coupled_qpos", "geom_name"]
 
 _F32_MAX = float(np.finfo(np.float32).max)
 _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -130,7 +132,8 @@ class ContactPairs(NamedTuple):
 
     Attributes:
       geom1, geom2: (npair,) geom ids.
-      names: (npair,) ``"geomA|geomB"`` labels.
+      names: (npair,) ``"geomA|geomB"`` labels (an unnamed geom is
+        ``BODY:geomK``, see :func:`geom_name`).
     """
 
     geom1: np.ndarray
@@ -163,6 +166,12 @@ class Robot:
         change their relative pose (see :func:`load_robot`).
       notes: why any part runs on MJX's slower path, and what it costs
         (empty on the fast path).
+      home_source: where :attr:`home` comes from: ``"given"`` (``home=``),
+        ``"keyframe 'home'"``, ``"keyframe #0, the model's only keyframe"``,
+        ``"the zero posture, clipped to the motor limits"``...
+      home_contacts: names of the contact pairs that penetrate at the home
+        posture (C MuJoCo, world objects where the model puts them); empty
+        when home is clear (:func:`load_robot` warns otherwise).
 
     Example:
       >>> import numpy as np, ngik_jax as nj
@@ -192,6 +201,8 @@ class Robot:
     _mjx: Any = field(default=None, repr=False)
     dropped_pairs: ContactPairs | None = field(default=None, repr=False)
     notes: tuple[str, ...] = ()
+    home_source: str = "given"
+    home_contacts: tuple[str, ...] = ()
 
     # ----------------------------------------------------------- sizes
     @property
@@ -240,13 +251,17 @@ class Robot:
         return self._mjx
 
     def summary(self) -> str:
-        """A few lines on the robot: motors, paths, contact pairs (kept and dropped), notes.
+        """A few lines on the robot: motors, paths, contact pairs (kept and dropped), home, notes.
+
+        The home line says where the home posture comes from (left out when
+        ``home=`` was given) and names the pairs that penetrate there, if any.
 
         Example:
           >>> import ngik_jax as nj
           >>> print(nj.robots.two_link_arm().summary())   # doctest: +NORMALIZE_WHITESPACE
           two_link_arm: 2 motors (shoulder, elbow); kinematics 'tree', contacts 'primitive'
           contact pairs: 2 (2 sphere-capsule), none dropped
+          home: the zero posture, clipped to the motor limits
         """
         m = self.mj_model
         names = _listing(list(self.motor_names), 8)
@@ -273,6 +288,11 @@ class Robot:
         else:
             line += ", none dropped"
         lines.append(line)
+        if self.home_source != "given" or self.home_contacts:
+            line = f"home: {self.home_source}"
+            if self.home_contacts:
+                line += f"; in collision: {_penetrating(self.home_contacts)}"
+            lines.append(line)
         lines += list(self.notes)
         return "\n".join(lines)
 
@@ -302,14 +322,23 @@ class Robot:
         except ValueError:
             raise unknown_name("motor", name if isinstance(name, str) else repr(name), self.motor_names) from None
 
+    @property
+    def geom_names(self) -> tuple[str, ...]:
+        """Every geom's name, by geom id: its own, or ``BODY:geomK`` for an
+        unnamed one (see :func:`geom_name`)."""
+        m = self.mj_model
+        return tuple(geom_name(m, g) for g in range(m.ngeom))
+
     def geom(self, name: str) -> int:
-        """Id of a geom by name."""
+        """Id of a geom by name (its own, or ``BODY:geomK`` for an unnamed geom, see :func:`geom_name`)."""
         if not isinstance(name, str):
-            raise unknown_name("geom", repr(name), [self.mj_model.geom(i).name for i in range(self.mj_model.ngeom)])
+            raise unknown_name("geom", repr(name), self.geom_names)
         gid = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_GEOM, name)
         if gid < 0:
-            names = [self.mj_model.geom(i).name for i in range(self.mj_model.ngeom)]
-            raise unknown_name("geom", name, [n for n in names if n])
+            names = self.geom_names
+            if name not in names:
+                raise unknown_name("geom", name, names)
+            gid = names.index(name)
         return gid
 
     def mocap(self, name: str) -> int:
@@ -445,15 +474,87 @@ def _joint_name(m: mujoco.MjModel, j: int) -> str:
     return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
 
 
+def _body_name(m: mujoco.MjModel, b: int) -> str:
+    return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+
+
+def geom_name(m: mujoco.MjModel, g: int) -> str:
+    """A geom's name: its own, or for an unnamed geom ``BODY:geomK``.
+
+    ``BODY`` is the name of the geom's body (``body<id>`` when that is
+    unnamed too; ``world`` for the world body) and ``K`` the geom's place
+    among that body's geoms (0 for the first), so the name stays the same
+    when geoms elsewhere in the model change. Contact pair names
+    (:attr:`ContactPairs.names`), messages and :meth:`Robot.geom` use it.
+
+    Example:
+      >>> import mujoco
+      >>> m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body name="arm"><joint/>'
+      ...     '<geom name="a" size=".1"/><geom size=".1"/></body></worldbody></mujoco>')
+      >>> geom_name(m, 0), geom_name(m, 1)
+      ('a', 'arm:geom1')
+    """
+    g = int(g)
+    own = m.geom(g).name
+    if own:
+        return own
+    body = int(m.geom_bodyid[g])
+    return f"{_body_name(m, body)}:geom{g - int(m.body_geomadr[body])}"
+
+
+_MUJOCO_DEFAULT_NAME = "MuJoCo Model"
+"""The name MuJoCo gives a model whose ``<mujoco>`` element has no ``model`` attribute."""
+
+
+def _model_name(m: mujoco.MjModel, stem: str) -> str:
+    """The model's own name (``<mujoco model=...>``, URDF ``<robot name=...>``),
+    else (unnamed: MuJoCo's default ``"MuJoCo Model"``) the file's stem."""
+    own = m.names[: m.names.index(b"\0")].decode() if m.names else ""
+    return stem if own in ("", _MUJOCO_DEFAULT_NAME) else own
+
+
+def _keyframe_label(m: mujoco.MjModel, k: int) -> str:
+    """A keyframe as messages show it: ``'NAME'``, or ``#K`` when it has no name."""
+    name = m.key(k).name
+    return repr(name) if name else f"#{k}"
+
+
+def _is_keyframe_ref(value: Any) -> bool:
+    """True when ``value`` names a keyframe: a str, or an int (its index; not a bool)."""
+    return isinstance(value, str) or (isinstance(value, int | np.integer) and not isinstance(value, bool))
+
+
+def _keyframe(m: mujoco.MjModel, ref: str | int, what: str) -> int:
+    """The index of a keyframe given by name, by index (an int) or as ``"#K"``.
+
+    Raises:
+      UnknownNameError: no such keyframe; the message lists the model's
+        keyframes (unnamed ones as ``#K``).
+    """
+    labels = [m.key(k).name or f"#{k}" for k in range(m.nkey)]
+    if m.nkey == 0:
+        raise UnknownNameError(f"{what}: the model has no keyframe (got {ref!r})")
+    if not isinstance(ref, str):
+        k = int(ref)
+        if 0 <= k < m.nkey:
+            return k
+        raise UnknownNameError(
+            f"{what}: keyframe index {k} is out of range: the model has {m.nkey} (0..{m.nkey - 1}: {', '.join(labels)})"
+        )
+    k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, ref) if ref else -1
+    if k < 0 and ref.startswith("#") and ref[1:].isdigit() and int(ref[1:]) < m.nkey:
+        k = int(ref[1:])
+    if k < 0:
+        raise UnknownNameError(f"{what}: {unknown_name('keyframe', ref, labels)} (a keyframe is a name or an index)")
+    return k
+
+
 def _held_qpos(m: mujoco.MjModel, hold: Any) -> np.ndarray:
     """The joint positions that joints which are no motors are held at."""
     if hold is None:
         qpos = m.qpos0.copy()
-    elif isinstance(hold, str):
-        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, hold)
-        if key < 0:
-            raise unknown_name("keyframe", hold, [m.key(i).name for i in range(m.nkey)])
-        qpos = m.key_qpos[key].copy()
+    elif _is_keyframe_ref(hold):
+        qpos = m.key_qpos[_keyframe(m, hold, "hold")].copy()
     else:
         qpos = as_float64(hold, "hold")
         if qpos.shape != (m.nq,):
@@ -564,7 +665,7 @@ def _pairs(m: mujoco.MjModel) -> ContactPairs:
     for a, b, pair_id in collision_driver.geom_pairs(m):
         if pair_id < 0:
             add(int(a), int(b))
-    names = tuple(f"{m.geom(a).name or a}|{m.geom(b).name or b}" for a, b in zip(g1s, g2s))
+    names = tuple(f"{geom_name(m, a)}|{geom_name(m, b)}" for a, b in zip(g1s, g2s))
     return ContactPairs(np.array(g1s, dtype=np.int32), np.array(g2s, dtype=np.int32), names)
 
 
@@ -649,7 +750,7 @@ def _split_constant_pairs(m: mujoco.MjModel, pairs: ContactPairs, coupling: Coup
 
 def _geom_label(m: mujoco.MjModel, g: int) -> str:
     kind = mujoco.mjtGeom(int(m.geom_type[g])).name.removeprefix("mjGEOM_").lower()
-    return f"{m.geom(g).name or f'geom{g}'} ({kind})"
+    return f"{geom_name(m, g)} ({kind})"
 
 
 def _joint_label(m: mujoco.MjModel, j: int) -> str:
@@ -710,8 +811,9 @@ def load_robot(
         vector in world coordinates, applied to the held orientation). See
         :class:`RotationMotors`. Default: every hinge and slide joint.
       hold: where the joints that are no motors stay (and the reference pose
-        of rotation and floating-base motors): (nq,) joint positions, or the
-        name of a keyframe; default the model's ``qpos0``.
+        of rotation and floating-base motors): (nq,) joint positions, or a
+        keyframe: its name, its index (an int) or ``"#K"`` (for unnamed
+        keyframes); default the model's ``qpos0``.
       coupling: ``(motor_names, A, b)`` with ``qpos = A @ q + b`` (or a
         :class:`Coupling`, which may drive rotations); instead of ``motors``.
       lower, upper: (n_motors,) motor limits; default: the joint ranges
@@ -720,12 +822,20 @@ def load_robot(
         a limited ball joint's rotation motors +-its range); with a coupling,
         a motor named after a joint takes that joint's range and any other
         motor gets [-pi, pi].
-      home: (n_motors,) home posture; default: keyframe ``"home"`` when the model
-        has one and no coupling is given (rotation and floating-base motors 0,
-        the held pose), else the clipped zero posture.
+      home: (n_motors,) home posture, or a keyframe (a name, an index or
+        ``"#K"``, as for ``hold``; its joint positions of the motors' joints,
+        rotation and floating-base motors 0, the held pose; not with a
+        coupling). Default, without a coupling: keyframe ``"home"`` when the
+        model has one, else the model's keyframe when it has exactly one
+        (named or not; clipped to the limits), else the zero posture clipped
+        to the limits. :attr:`Robot.home_source` and :meth:`Robot.summary`
+        say which; a home posture in collision gets a
+        :class:`~ngik_jax.errors.HomeCollisionWarning` naming the pairs.
       home_weights: (n_motors,) home-posture weights; default ones.
       velocity_limits: (n_motors,) speed limits (rad/s or m/s); default 1.0.
-      name: the robot's name; default the model's (``<mujoco model=...>``).
+      name: the robot's name; default the model's (``<mujoco model=...>``),
+        or for an unnamed model the file's name without its suffix
+        (``"model"`` for an XML string or an ``MjModel``).
       contacts: ``"primitive"`` (the library's own distance functions),
         ``"mjx"`` or ``"auto"`` (primitive when every contact pair is made of
         geoms the library handles; MJX otherwise, with a
@@ -745,7 +855,8 @@ def load_robot(
 
     Raises:
       ModelError: the file is missing or malformed, or has nothing to move.
-      UnknownNameError: a motor or keyframe name that is not in the model.
+      UnknownNameError: a motor or keyframe name (or keyframe index) that is
+        not in the model; unnamed keyframes are listed as ``#K``.
       ShapeError, InvalidParameterError: bad limits, home, hold or coupling.
 
     Example:
@@ -844,10 +955,7 @@ def load_robot(
     if np.any(lo > hi):
         bad = [coup.motor_names[i] for i in np.nonzero(lo > hi)[0]]
         raise InvalidParameterError(f"lower > upper for motors {bad}")
-    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
-    if home is None and coupling is None and key >= 0:
-        home = np.where(home_key >= 0, m.key_qpos[key][np.maximum(home_key, 0)], 0.0)
-    home_v = _vector(home, n, "home", np.clip(np.zeros(n), lo, hi))
+    home_v, home_source = _home(m, home, coupling is not None, home_key, n, lo, hi)
     outside = np.nonzero((home_v < lo) | (home_v > hi))[0]
     if len(outside):
         i = int(outside[0])
@@ -898,7 +1006,7 @@ def load_robot(
     backend = "primitive" if (contacts == "primitive" or (contacts == "auto" and not bad_pairs)) else "mjx"
     if backend == "mjx" and contacts == "auto" and bad_pairs:
         notes.append(_mjx_contacts_note(m, pairs, bad_pairs))
-    robot_name = name or (m.names[: m.names.index(b"\0")].decode() if m.names else "") or stem
+    robot_name = name or _model_name(m, stem)
     robot = Robot(
         name=robot_name,
         mj_model=m,
@@ -916,10 +1024,60 @@ def load_robot(
         _frame_index=index,
         dropped_pairs=dropped,
         notes=tuple(notes),
+        home_source=home_source,
     )
+    object.__setattr__(robot, "home_contacts", tuple(_touching(robot, pairs)))
     for note in notes:
         warnings.warn(f"robot {robot_name!r}: {note}", SlowPathWarning, stacklevel=2)
+    if robot.home_contacts:
+        warnings.warn(f"robot {robot_name!r}: {_home_collision_note(robot)}", HomeCollisionWarning, stacklevel=2)
     return robot
+
+
+def _home_collision_note(robot: Robot) -> str:
+    source = "given as home=" if robot.home_source == "given" else robot.home_source
+    return (
+        f"the home posture ({source}) is in collision: {_penetrating(robot.home_contacts)}; give home= "
+        "(a posture, or a keyframe by name or index) clear of contacts"
+    )
+
+
+def _penetrating(pairs: Sequence[str]) -> str:
+    n = len(pairs)
+    return f"{n} contact pair{' penetrates' if n == 1 else 's penetrate'} ({_listing(list(pairs), 4)})"
+
+
+def _home(m: mujoco.MjModel, home: Any, coupled: bool, home_key: np.ndarray, n: int, lo, hi):
+    """The home posture (n,) and where it comes from (for :attr:`Robot.home_source`).
+
+    ``home``: None (the default rule, see :func:`load_robot`), a keyframe (a
+    name or an index) or (n,) motor values. ``home_key[i]`` is the qpos
+    address motor ``i``'s value is read from in a keyframe, -1 for none
+    (rotation and floating-base motors: 0, the held pose).
+    """
+    implicit = False
+    if home is None and not coupled:
+        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+        if key < 0 and m.nkey == 1:  # the model's only keyframe, whatever its name
+            key, implicit = 0, True
+        home = key if key >= 0 else None
+    if home is None:
+        return np.clip(np.zeros(n), lo, hi), "the zero posture, clipped to the motor limits"
+    if not _is_keyframe_ref(home):
+        return _vector(home, n, "home", np.zeros(n)), "given"
+    key = _keyframe(m, home, "home")
+    if coupled:
+        raise InvalidParameterError(
+            f"home: keyframe {_keyframe_label(m, key)} gives joint positions, and with a coupling the motors "
+            "are no joints: give home as motor values (n_motors,)"
+        )
+    q = np.where(home_key >= 0, m.key_qpos[key][np.maximum(home_key, 0)], 0.0)
+    source = f"keyframe {_keyframe_label(m, key)}"
+    if implicit:
+        source += ", the model's only keyframe"
+        if np.any((q < lo) | (q > hi)):
+            q, source = np.clip(q, lo, hi), source + ", clipped to the motor limits"
+    return q, source
 
 
 def _quaternion_rows(m: mujoco.MjModel) -> dict[int, list[int]]:

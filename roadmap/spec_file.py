@@ -40,10 +40,11 @@ from __future__ import annotations
 import importlib.util
 import inspect
 import tomllib
+import warnings
 from pathlib import Path
 from typing import Any
 
-from ngik_jax.errors import InvalidParameterError, ModelError, unknown_name
+from ngik_jax.errors import HomeCollisionWarning, InvalidParameterError, ModelError, unknown_name
 
 __all__ = ["SUFFIX", "cameras", "from_record", "is_spec_file", "load", "loads", "record"]
 
@@ -104,6 +105,8 @@ def _motor_vector(value: Any, robot_names: tuple[str, ...], what: str, source: s
 
     if value is None:
         return None
+    if what == "home" and (isinstance(value, str) or (isinstance(value, int) and not isinstance(value, bool))):
+        return value  # a keyframe, by name or index (load_robot reads it)
     if isinstance(value, dict):
         out = np.array(default, dtype=float)
         for name, v in value.items():
@@ -113,7 +116,8 @@ def _motor_vector(value: Any, robot_names: tuple[str, ...], what: str, source: s
         return out
     if isinstance(value, list):
         return value
-    raise _fail(source, f"[robot] {what} must be a list (one value per motor) or a table of motor = value")
+    keyframe = " or a keyframe (a name or an index)" if what == "home" else ""
+    raise _fail(source, f"[robot] {what} must be a list (one value per motor){keyframe} or a table of motor = value")
 
 
 def _robot(robot: dict, base: Path, source: str):
@@ -125,8 +129,12 @@ def _robot(robot: dict, base: Path, source: str):
     if motors is not None and (not isinstance(motors, list) or not all(isinstance(x, str) for x in motors)):
         raise _fail(source, "[robot] motors must be a list of joint names")
     kwargs = dict(motors=motors, hold=robot.get("hold"), name=robot.get("name"))
+    overrides = any(robot.get(k) is not None for k in ("lower", "upper", "home", "velocity_limits"))
     try:
-        base_robot = nj.load_robot(path, **kwargs)
+        with warnings.catch_warnings():
+            if overrides:  # the robot is loaded again with them: its warnings (a home in collision) are that one's
+                warnings.simplefilter("ignore", HomeCollisionWarning)
+            base_robot = nj.load_robot(path, **kwargs)
     except ModelError as exc:
         raise ModelError(f"map file {source}: [robot] {exc}") from None
     extra = {}
