@@ -121,7 +121,7 @@ def draw(rm, spec, path_nodes, file: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    T = rm.tasks(spec.name)
+    T = rm.tasks[spec.name]
     fig, ax = plt.subplots(figsize=(5.5, 6))
     for a, b in rm.edges:
         ax.plot(T[[a, b], 1], T[[a, b], 0], color="0.75", lw=0.6, zorder=1)

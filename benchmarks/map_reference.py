@@ -164,7 +164,7 @@ def measure(name: str, args) -> dict:
     t0 = time.perf_counter()
     rm, _ = Grower(spec, GrowSettings.preset(args.preset, max_nodes=args.nodes)).grow(seed=args.seed)
     grow_s = time.perf_counter() - t0
-    T, Qg = rm.tasks(name), rm.postures[rm.nodes_in_map(name)]
+    T, Qg = rm.tasks[name], rm.postures[rm.nodes_in_map(name)]
     t0 = time.perf_counter()
     Q, ok, counts = continuation(spec, T, solve)
     row = dict(map=name, **counts, seconds=time.perf_counter() - t0, grow_s=grow_s)

@@ -582,7 +582,7 @@ segments for collisions in one batched device call per search.
 robot, world = spec.robot, grower.world
 checker = grower.checker
 planner = roadmap.Planner(rm, checker, velocity_limits=robot.velocity_limits)
-T = rm.tasks("reach")
+T = rm.tasks["reach"]
 goal = T[np.argmax(np.linalg.norm(T - T[0], axis=1))]      # the far side of the map
 key = checker.register(world)
 plan = planner.plan(robot.home, goal, map="reach", world_key=key)
@@ -703,7 +703,7 @@ finger angle: the plan leaves one map through a cross edge.
     code("""
 bi, un = rm.nodes_in_map("bimanual"), rm.nodes_in_map("unscrew")
 start = rm.postures[bi[np.argmin(np.linalg.norm(rm.postures[bi] - robot.home, axis=1))]]
-goal = int(un[np.argmax(rm.tasks("unscrew")[:, 0])])
+goal = int(un[np.argmax(rm.tasks["unscrew"][:, 0])])
 # k_connect=1: the start joins only its own node, so the plan has to use the roadmap's edges
 planner = roadmap.Planner(rm, checker, k_connect=1, velocity_limits=robot.velocity_limits)
 plan = planner.plan(start, goal, world_key=key)   # PlanningError if the maps do not connect
@@ -844,7 +844,7 @@ print(f"{stats.nodes} nodes, {rm.num_edges} edges, coverage {stats.coverage:.0%}
       f"{time.perf_counter() - t0:.0f} s (with the compile)")
 """),
     code("""
-T = np.asarray(rm.tasks("right_hand_xz"))
+T = np.asarray(rm.tasks["right_hand_xz"])
 planner = roadmap.Planner(rm, grower.checker, velocity_limits=human.velocity_limits)
 goal = T[np.argmax(np.linalg.norm(T - T[0], axis=1))]       # the far side of the map
 plan = planner.plan(human.home, goal, map="right_hand_xz", world_key=grower.checker.register(grower.world))
@@ -921,7 +921,7 @@ quad_spec = roadmap.MapSpec("front_left_toe_xz", quad,
 quad_grower = roadmap.Grower(quad_spec, roadmap.GrowSettings(**grow))   # the humanoid map's settings
 t0 = time.perf_counter()
 quad_rm, quad_stats = quad_grower.grow(seed=0)
-QT = np.asarray(quad_rm.tasks("front_left_toe_xz"))
+QT = np.asarray(quad_rm.tasks["front_left_toe_xz"])
 quad_plan = roadmap.Planner(quad_rm, quad_grower.checker, velocity_limits=quad.velocity_limits).plan(
     quad.home, QT[np.argmax(np.linalg.norm(QT - QT[0], axis=1))], map="front_left_toe_xz",
     world_key=quad_grower.checker.register(quad_grower.world))

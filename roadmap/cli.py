@@ -800,7 +800,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         pics[f"map {name}"] = plot_map(rm, out / f"{name}_map.png", map=name, dims=dims)
         ids = rm.nodes_in_map(name)
         if len(ids):
-            pick = ids[_spread(np.asarray(rm.tasks(name)), _PLAN_TILES)]
+            pick = ids[_spread(np.asarray(rm.tasks[name]), _PLAN_TILES)]
             labels = [f"node {i}: t=(" + ", ".join(f"{v:.2f}" for v in rm.graph.nodes[int(i)]["t"]) + ")" for i in pick]
             pics[f"nodes {name}"] = out / f"{name}_nodes.png"
             from roadmap.spec_file import cameras as _cameras
@@ -903,7 +903,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"total time {time.perf_counter() - t0:.0f} s; pictures and the map are in {out.resolve()}:")
     _print_pictures({"map": b.picture} | planned.pictures)
     print(f"{'map file:':26s}{b.path}")
-    other = np.asarray(rm.tasks(name))[np.argmax(np.linalg.norm(np.asarray(rm.tasks(name)) - goal, axis=1))]
+    other = np.asarray(rm.tasks[name])[np.argmax(np.linalg.norm(np.asarray(rm.tasks[name]) - goal, axis=1))]
     print(f"next: trm plan {b.path} --goal {other[0]:.2f},{other[1]:.2f} [--move-obstacle table x,y,z] [--camera side]")
     return 0
 

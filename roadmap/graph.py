@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import math
 import numbers
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -74,6 +75,7 @@ __all__ = [
     "TASK_BOUND",
     "EdgeOk",
     "Roadmap",
+    "TaskVectors",
     "RoadmapMeta",
 ]
 
@@ -390,7 +392,7 @@ class Roadmap:
           >>> rm.add_map("line", task_dim=1, spacing=0.5)
           >>> rm.add_nodes([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]], [[0.0], [0.5], [1.0]], [0.1, 0.2, 0.3]).tolist()
           [0, 1, 2]
-          >>> rm.tasks("line")[:, 0].tolist(), rm.costs.tolist()
+          >>> rm.tasks["line"][:, 0].tolist(), rm.costs.tolist()
           ([0.0, 0.5, 1.0], [0.1, 0.2, 0.3])
         """
         name = self._map_for_add(map)
@@ -524,12 +526,33 @@ class Roadmap:
     def _scope(self, map: str | None) -> np.ndarray | None:
         return None if map is None else self.nodes_in_map(map)
 
-    def tasks(self, map: str | None = None) -> np.ndarray:
-        """Task vectors, (N_map, m) float64 in node-id order (read only).
+    @property
+    def tasks(self) -> TaskVectors:
+        """The task vectors, map by map: ``rm.tasks[map]`` is (N_map, m) float64 (read only).
 
-        Args:
-          map: one map; None for all nodes, which requires every map to have
-            the same task dimension.
+        A read-only mapping from map name to the task vectors of that map's
+        nodes, in node-id order (row ``i`` is node ``rm.nodes_in_map(map)[i]``);
+        maps differ in task dimension, so there is no single array of them
+        all as :attr:`postures` is. Iterating gives the map names.
+
+        ``rm.tasks(map)`` (the method of earlier versions) still works, with a
+        :class:`DeprecationWarning`.
+
+        Raises (on ``rm.tasks[map]``):
+          UnknownNameError: no such map (a ``KeyError``).
+
+        Example:
+          >>> rm = Roadmap(["j0", "j1"])
+          >>> rm.add_map("line", task_dim=1)
+          >>> _ = rm.add_nodes([[0.0, 0.0], [0.5, 0.0]], [[0.0], [0.5]], [0.1, 0.2])
+          >>> rm.tasks["line"].shape, list(rm.tasks), "line" in rm.tasks
+          ((2, 1), ['line'], True)
+        """
+        return TaskVectors(self)
+
+    def _task_array(self, map: str | None = None) -> np.ndarray:
+        """Task vectors, (N_map, m) float64 in node-id order (read only); every
+        node's for ``map=None``, which needs every map to have one task dimension.
 
         Raises:
           InvalidParameterError: map None and the maps' task dims differ.
@@ -584,7 +607,7 @@ class Roadmap:
     # --------------------------------------------------------- nearest nodes
     def _tree(self, kind: str, map: str | None) -> cKDTree:
         def build() -> cKDTree:
-            pts = self.postures if kind == "q" else self.tasks(map)
+            pts = self.postures if kind == "q" else self._task_array(map)
             if kind == "q" and map is not None:
                 pts = pts[self.nodes_in_map(map)]
             return cKDTree(pts)
@@ -644,7 +667,7 @@ class Roadmap:
           >>> ids.tolist(), dist.round(3).tolist()
           ([1, 2], [0.1, 0.4])
         """
-        m = self.tasks(map).shape[1]
+        m = self._task_array(map).shape[1]
         t = as_float64(t, "t")  # np.ndim of a ragged or bytes-holding tuple raises NumPy's own errors
         t = as_float_array(t, (None,) * max(t.ndim, 1), "t")
         shape = (m,) if t.ndim == 1 else (None, m)
@@ -807,7 +830,7 @@ class Roadmap:
         queries = self._query_ids(nodes, scope, map)
         if len(scope) < 2 or len(queries) == 0:
             return 0
-        T = self.tasks(map)  # rows in the order of scope (ascending node ids)
+        T = self._task_array(map)  # rows in the order of scope (ascending node ids)
         ids, d = self.nearest_task(T[np.searchsorted(scope, queries)], k + 1, map)
         a = np.broadcast_to(queries[:, None], ids.shape)
         keep = (ids != a) & ((d <= radius) | (np.arange(ids.shape[1]) <= 1)[None])
@@ -1013,3 +1036,49 @@ def _concat(chunks: list[np.ndarray], empty: tuple[int, ...], dtype: Any) -> np.
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
+
+
+class TaskVectors(Mapping):
+    """:attr:`Roadmap.tasks`: a read-only view, map name -> (N_map, m) task vectors.
+
+    ``view[map]`` is the map's (N_map, m) float64 array (read only), rows in
+    node-id order; iterating gives the map names, ``len`` counts them. The
+    view reads the roadmap when indexed, so it follows nodes added later.
+    Calling it (``rm.tasks(map)``, the method of earlier versions) still works and
+    warns (:class:`DeprecationWarning`).
+    """
+
+    __slots__ = ("_roadmap",)
+
+    def __init__(self, roadmap: Roadmap) -> None:
+        self._roadmap = roadmap
+
+    def __getitem__(self, map: str) -> np.ndarray:
+        return self._roadmap._task_array(self._roadmap._check_map(map))
+
+    def __iter__(self):
+        return iter(self._roadmap.map_names)
+
+    def __len__(self) -> int:
+        return len(self._roadmap.map_names)
+
+    def __contains__(self, map: object) -> bool:
+        return isinstance(map, str) and map in self._roadmap.meta.maps
+
+    def __array__(self, *args, **kwargs):
+        raise TypeError("Roadmap.tasks maps map names to task arrays: use rm.tasks[map] for one map's (N_map, m) array")
+
+    def __repr__(self) -> str:
+        dims = ", ".join(f"{m!r}: ({len(self._roadmap.nodes_in_map(m))}, {self._roadmap.task_dim(m)})" for m in self)
+        return f"TaskVectors({{{dims}}})"
+
+    def __call__(self, map: str | None = None) -> np.ndarray:
+        """The deprecated method spelling: ``rm.tasks(map)`` is ``rm.tasks[map]``;
+        ``rm.tasks()`` every node's task vectors (one task dimension only)."""
+        new = f"rm.tasks[{map!r}]" if map is not None else "rm.tasks[map] (one map's nodes)"
+        warnings.warn(
+            f"Roadmap.tasks is a property now: rm.tasks({'' if map is None else repr(map)}) is deprecated, use {new}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self._roadmap._task_array(map)

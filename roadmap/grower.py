@@ -303,7 +303,7 @@ class Grower:
         """Fraction of the probe points within ``cover_radius * d`` of a node of the map."""
         if not isinstance(roadmap, Roadmap):
             raise InvalidParameterError(f"roadmap must be a roadmap.Roadmap, got {type(roadmap).__name__}")
-        T = roadmap.tasks(self.spec.name)
+        T = roadmap.tasks[self.spec.name]
         if len(T) == 0:
             return 0.0
         r = self.settings.cover_radius * self.spec.spacing
@@ -384,7 +384,7 @@ class Grower:
         as the map grows, so each round tests only the new nodes and the
         frontier nodes near them; the result is the same as testing all."""
         spec, s = self.spec, self.settings
-        T = roadmap.tasks(spec.name)
+        T = roadmap.tasks[spec.name]
         ref, seen, flags = self._shared.get("frontier", (None, 0, np.zeros(0, bool)))
         if ref is None or ref() is not roadmap or seen > len(T):
             seen, flags = 0, np.zeros(0, bool)

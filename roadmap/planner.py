@@ -388,7 +388,7 @@ class Planner:
         """The map's node nearest to a task point among those connected to the start."""
         rm = self.roadmap
         reach = nx.node_connected_component(self._graph, s_id)
-        ids, d = rm.nearest_task(target.task, len(rm.tasks(target.map)), target.map)
+        ids, d = rm.nearest_task(target.task, len(rm.tasks[target.map]), target.map)
         for i, x in zip(ids.tolist(), d.tolist()):
             if i in reach:
                 return _Goal(rm.postures[i], int(i), float(x), target.task, target.map)

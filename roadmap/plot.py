@@ -94,7 +94,7 @@ def plot_map(
     m = roadmap.task_dim(name)
     dims = _check_dims(dims, m)
     ids = roadmap.nodes_in_map(name)
-    pts = np.asarray(roadmap.tasks(name))
+    pts = np.asarray(roadmap.tasks[name])
     row = np.full(len(roadmap), -1, np.int64)
     row[ids] = np.arange(len(ids))
     segs = pts[row[_map_edges(roadmap, name)]] if len(ids) else np.zeros((0, 2, m))

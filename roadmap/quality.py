@@ -178,7 +178,7 @@ def map_quality(
     if n < 3:
         raise InvalidParameterError(f"map {map!r} has {n} node(s): its quality needs at least 3")
     Q = roadmap.postures[ids]
-    T = roadmap.tasks(map)
+    T = roadmap.tasks[map]
     spacing = desc.get("spacing")
     d = float(spacing) if spacing else float("nan")
 

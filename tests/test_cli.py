@@ -324,7 +324,7 @@ def test_demo_builds_plans_and_draws(demo, robot, capsys):
 def test_plan_and_render_on_the_demo_map(demo, capsys, tmp_path):
     _, out = demo
     rm = load(out / "reach.trm")
-    goal = rm.tasks("reach")[-1]
+    goal = rm.tasks["reach"][-1]
     code, stdout, err = run_cli(
         capsys, "plan", out / "reach.trm", "--goal", f"{goal[0]},{goal[1]}", "--out", tmp_path, "--quiet"
     )

@@ -302,7 +302,7 @@ def same_roadmap(a: Roadmap, b: Roadmap) -> None:
     ):
         assert x.tobytes() == y.tobytes()
     for m in a.map_names:
-        assert a.tasks(m).tobytes() == b.tasks(m).tobytes()
+        assert a.tasks[m].tobytes() == b.tasks[m].tobytes()
 
 
 def assert_usable(rm: Roadmap, tmp_path) -> None:
@@ -311,7 +311,7 @@ def assert_usable(rm: Roadmap, tmp_path) -> None:
     assert P.shape == (len(rm), rm.n_dof) and np.all(np.isfinite(P)) and np.all(np.abs(P) <= POSTURE_BOUND)
     assert len(rm.edges) == rm.num_edges
     for m in rm.map_names:
-        assert rm.tasks(m).shape == (len(rm.nodes_in_map(m)), rm.task_dim(m))
+        assert rm.tasks[m].shape == (len(rm.nodes_in_map(m)), rm.task_dim(m))
     same_roadmap(rm, load(save(rm, tmp_path / "again.trm")))
     if len(rm) >= 2:
         try:

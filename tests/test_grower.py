@@ -144,7 +144,7 @@ def test_probe_grid_spans_the_box():
 # ------------------------------------------------------------ growing
 def test_grown_map_nodes_are_about_d_apart_in_the_box_and_collision_free(grown, toy, toy_fk, world):
     rm, stats, _, _ = grown
-    T, Q = rm.tasks("reach"), rm.postures
+    T, Q = rm.tasks["reach"], rm.postures
     assert len(rm) >= 10 and stats.nodes == len(rm) and stats.rounds == 6
     assert np.all((T >= np.array(LOWER)) & (T <= np.array(UPPER)))
     nn = cKDTree(T).query(T, k=2)[0][:, 1]
@@ -181,7 +181,7 @@ def test_same_seed_same_map_other_seed_other_map(grower, grown):
     rm, _, _, _ = grown
     again, _ = grower.grow(seed=0)
     np.testing.assert_array_equal(again.postures, rm.postures)
-    np.testing.assert_array_equal(again.tasks(), rm.tasks())
+    np.testing.assert_array_equal(again.tasks["reach"], rm.tasks["reach"])
     np.testing.assert_array_equal(again.edges, rm.edges)
     other, _ = grower.with_stops(max_rounds=3).grow(seed=1)
     n = min(len(other), len(rm))
@@ -197,7 +197,7 @@ def test_checkpoint_and_resume_give_the_uninterrupted_map(grower, grown, tmp_pat
     assert s2.rounds == 6 and len(s2.history) == 6
     for a, b in (
         (full.postures, rm.postures),
-        (full.tasks(), rm.tasks()),
+        (full.tasks["reach"], rm.tasks["reach"]),
         (full.trials, rm.trials),
         (full.successes, rm.successes),
         (full.edges, rm.edges),

@@ -94,7 +94,7 @@ CASES = {
 def test_small_map_builds(name):
     spec = maps.MAPS[name]()
     rm, stats = Grower(spec, SMALL).grow(seed=0)
-    T, Q = rm.tasks(name), rm.postures
+    T, Q = rm.tasks[name], rm.postures
     assert len(rm) >= 3 and stats.rounds == 3 and stats.stop_reason == "max_rounds"
     assert np.all((T >= spec.lower) & (T <= spec.upper))
     if len(T) > 1:

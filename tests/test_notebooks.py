@@ -57,7 +57,7 @@ for name, r in results.items():
 """,
     "03_roadmaps": """
 assert stats.nodes >= 2 and rm.num_edges >= 1
-assert plan.nodes and np.linalg.norm(rm.tasks("reach")[plan.nodes[-1]] - goal) < 1e-9   # the far node, reached
+assert plan.nodes and np.linalg.norm(rm.tasks["reach"][plan.nodes[-1]] - goal) < 1e-9   # the far node, reached
 assert plan2.nodes and plan2.path.shape[1] == robot.n_motors                      # re-planned in the moved world
 assert checker(plan2.path[:-1], plan2.path[1:], key2).all()                       # its path is free there
 assert len(again) == len(rm) and again.num_edges == rm.num_edges and gif.is_file()

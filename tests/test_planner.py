@@ -220,7 +220,7 @@ def test_goal_by_node_posture_and_task_point():
 
     point = np.array([0.4, 1.3])
     by_task = planner.plan(start, point, map="hand")
-    errs = np.linalg.norm(rm.tasks("hand") - point, axis=1)
+    errs = np.linalg.norm(rm.tasks["hand"] - point, axis=1)
     assert by_task.goal_node == int(np.argmin(errs)) == by_task.nodes[-1]
     assert by_task.goal_task_error == pytest.approx(errs.min())
     reached = two_link_task(by_task.path[-1])[0]

@@ -114,7 +114,7 @@ def test_bad_input_is_named():
 def test_task_neighbour_edges_make_a_local_mesh_and_plans_walk_it():
     rm = lattice()
     added = rm.connect_task_neighbours(8, FREE, "m", radius=1.5 * D)
-    T = rm.tasks("m")
+    T = rm.tasks["m"]
     E = rm.edges
     span = np.linalg.norm(T[E[:, 0]] - T[E[:, 1]], axis=1)
     assert added == len(E) and span.max() <= 1.5 * D + 1e-12

@@ -43,7 +43,7 @@ def same_map(a, b) -> None:
     assert len(a) == len(b)
     for x, y in (
         (a.postures, b.postures),
-        (a.tasks(), b.tasks()),
+        ([a.tasks[m] for m in a.tasks], [b.tasks[m] for m in b.tasks]),
         (a.costs, b.costs),
         (a.successes, b.successes),
         (a.trials, b.trials),
@@ -278,7 +278,7 @@ def test_nan_and_inf_costs_never_become_nodes_and_are_reported(grower):
     rm, stats = Grower(bad, grower.settings).grow(seed=0)
     assert stats.rounds == ROUNDS and stats.stop_reason == "max_rounds"  # nothing stopped the build
     assert stats.nonfinite > 0 and stats.nonfinite == sum(h["nonfinite"] for h in stats.history)
-    T = rm.tasks("reach")
+    T = rm.tasks["reach"]
     assert len(T) >= 5 and np.all(T[:, 1] <= 0.1) and np.all(T[:, 1] >= -0.15)
     assert np.all(np.isfinite(rm.costs))
     assert uninterrupted_nonfinite(grower) == 0

@@ -73,7 +73,7 @@ def test_nodes_get_contiguous_ids_and_their_attributes():
     assert attrs["q"].dtype == np.float64 and attrs["q"].tolist() == [0.2, 0, 0]
     assert attrs["t"].tolist() == [2.0, -2.0] and attrs["cost"] == 1.0
     assert attrs["map"] == "reach" and attrs["successes"] == attrs["trials"] == 0
-    assert rm.postures.shape == (6, 3) and rm.tasks("reach").shape == (6, 2)
+    assert rm.postures.shape == (6, 3) and rm.tasks["reach"].shape == (6, 2)
     np.testing.assert_array_equal(rm.costs, [0, 0.5, 1.0, 1.5, 7, 8])
     with pytest.raises(ValueError):  # stored postures are read-only
         attrs["q"][0] = 5.0
@@ -177,18 +177,39 @@ def test_nearest_config_matches_brute_force_and_sees_new_nodes():
     assert rm.nearest_config(q, 1000)[0].shape == (len(rm),)  # k clipped
 
 
+def test_tasks_is_a_property_mapping_maps_to_their_task_vectors_and_calling_it_warns():
+    rm = random_roadmap(20, seed=2, maps=("a", "b"))
+    rm.add_map("flat", task_dim=1)
+    assert list(rm.tasks) == ["a", "b", "flat"] and len(rm.tasks) == 3 and "a" in rm.tasks and "c" not in rm.tasks
+    ids = rm.nodes_in_map("b")
+    assert rm.tasks["b"].shape == (len(ids), rm.task_dim("b")) and rm.tasks["flat"].shape == (0, 1)
+    np.testing.assert_array_equal(rm.tasks["b"], [rm.graph.nodes[int(i)]["t"] for i in ids])
+    assert not rm.tasks["b"].flags.writeable
+    with pytest.raises(UnknownNameError, match="did you mean 'a'"):
+        rm.tasks["aa"]
+    with pytest.raises(TypeError, match=r"rm.tasks\[map\]"):
+        np.asarray(rm.tasks)
+    # the method spelling of earlier versions: the same arrays, with a DeprecationWarning naming the new one
+    with pytest.warns(DeprecationWarning, match=r"use rm.tasks\['b'\]"):
+        old = rm.tasks("b")
+    assert old is rm.tasks["b"]  # the cached array
+    one = random_roadmap(5, seed=3, maps=("a",))
+    with pytest.warns(DeprecationWarning, match="is a property now"):
+        np.testing.assert_array_equal(one.tasks(), one.tasks["a"])
+
+
 def test_nearest_task_per_map_and_empty_map():
     rm = random_roadmap(20, seed=2, maps=("a", "b"))
     t = np.array([0.3, -0.2, 0.1])
     ids, d = rm.nearest_task(t, 3, map="b")
     b_ids = rm.nodes_in_map("b")
-    brute = np.linalg.norm(rm.tasks("b") - t, axis=1)
+    brute = np.linalg.norm(rm.tasks["b"] - t, axis=1)
     assert ids.tolist() == b_ids[np.argsort(brute)[:3]].tolist()
     np.testing.assert_allclose(d, np.sort(brute)[:3])
     assert all(rm.graph.nodes[int(i)]["map"] == "b" for i in ids)
     ids_q, _ = rm.nearest_config(np.zeros(3), 4, map="a")
     assert set(ids_q.tolist()) <= set(rm.nodes_in_map("a").tolist())
-    with pytest.raises(InvalidParameterError, match="task dimensions"):
+    with pytest.warns(DeprecationWarning), pytest.raises(InvalidParameterError, match="task dimensions"):
         rm.tasks()
     with pytest.raises(ShapeError):
         rm.nearest_task([0.0, 0.0], 1, map="b")
@@ -304,7 +325,7 @@ def test_merge_appends_maps_nodes_and_edges():
     ids = left.merge(right, rename={"a": "b"})
     assert ids.tolist() == list(range(10, 18)) and left.map_names == ("a", "b")
     np.testing.assert_array_equal(left.postures[10:], right.postures)
-    np.testing.assert_array_equal(left.tasks("b"), right.tasks("a"))
+    np.testing.assert_array_equal(left.tasks["b"], right.tasks["a"])
     assert left.successes[13] == 1 and left.trials[13] == 1
     assert left.num_edges == before + right.num_edges
     for a, b in edge_set(right):

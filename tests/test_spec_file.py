@@ -147,7 +147,7 @@ def test_trm_builds_plans_and_draws_a_map_file(arm_dir, capsys):
     assert rm.map_names == ("tip_xy",) and len(rm) >= 2
     info = rm.meta.info["trm"]
     assert info["spec_toml"] == ARM_TOML  # the file is stored: plan and render rebuild the spec from it
-    goal = np.asarray(rm.tasks("tip_xy"))[-1]
+    goal = np.asarray(rm.tasks["tip_xy"])[-1]
     capsys.readouterr()
     assert main(["plan", str(mapfile), "--goal", f"{goal[0]:.3f},{goal[1]:.3f}", "--quiet"]) == 0
     assert (out / "plan_map.png").exists() and (out / "plan.gif").exists()
