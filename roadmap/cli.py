@@ -15,8 +15,12 @@ picture of the map, ``DIR/MAP_map.png``. ``plan`` loads a map file (checked
 against the model it was built for), plans with A* and lazy edge checks in
 the current world (obstacles moved with ``--move-obstacle``) and writes
 ``plan_map.png``, ``plan_postures.png`` and ``plan.gif``. ``render`` re-draws
-a map file's pictures. Bad input (a missing or corrupt file, an unknown name,
-an unreachable goal) ends with a one-line message and exit status 2.
+a map file's pictures. Bad input (a missing or corrupt file, an unknown name
+or camera, an unreachable goal) ends with a one-line message and exit status
+2. Pictures are secondary: ``plan`` prints the plan first, and a picture that
+cannot be drawn is said in one ``trm: warning:`` line and left out (``render``,
+whose work they are, then exits 2). The library's warnings (a home posture in
+collision) are one such line each.
 
 The first run compiles the solver and the edge checker (a minute or two on a
 small CPU); JAX's persistent compilation cache makes later runs start fast.
@@ -84,7 +88,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - a broken install: say so in one line
         return _fail(f"cannot import ngik_jax: {exc}")
     try:
-        return int(args.run(args) or 0)
+        with _one_line_warnings():
+            return int(args.run(args) or 0)
     except (NGIKError, OSError) as exc:
         return _fail(str(exc))
     except KeyboardInterrupt as exc:
@@ -101,6 +106,35 @@ def _fail(message: str) -> int:
     text = " ".join(str(message).split())
     print(f"trm: error: {text}", file=sys.stderr)
     return 2
+
+
+def _warn(message: str) -> None:
+    text = " ".join(str(message).split())
+    print(f"trm: warning: {text}", file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _one_line_warnings():
+    """Show the library's warnings (a home posture in collision, a model on
+    MJX's slow path) as one ``trm: warning:`` line each, once per message."""
+    import warnings
+
+    from ngik_jax.errors import NGIKWarning
+
+    shown: set[str] = set()
+    with warnings.catch_warnings():
+        previous = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if not issubclass(category, NGIKWarning):
+                return previous(message, category, filename, lineno, file, line)
+            if str(message) not in shown:
+                shown.add(str(message))
+                _warn(str(message))
+
+        warnings.showwarning = show
+        warnings.simplefilter("always", NGIKWarning)
+        yield
 
 
 def _protect_numbers(argv: list[str]) -> list[str]:
@@ -232,7 +266,12 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--camera",
         default="both",
-        help="camera of the robot pictures: front, side or both (default; the GIF uses the first)",
+        help=(
+            "camera of the robot pictures: one of the model's cameras (the iCub's: front, side), 'free' "
+            "(MuJoCo's free camera aimed at the robot, on any model) or 'both' (default: the map file's "
+            "[render] cameras, the iCub's front and side, the model's first two cameras, or 'free' on a "
+            "model without cameras; the GIF uses the first); a wrong name is refused with the model's list"
+        ),
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -625,8 +664,43 @@ def _plan(rm, name: str, robot, checker, world, start: np.ndarray, goal: np.ndar
     return planner.plan(start, goal, map=name, world_key=key)
 
 
-def _draw_plan(rm, name: str, robot, plan, world, goal: np.ndarray, out: Path, camera: str, progress: bool) -> _Planned:
-    """Write the three plan pictures: the map with the path, postures, GIF."""
+def _cameras(robot, camera: str, rm) -> list:
+    """The cameras of the robot pictures (:func:`roadmap.spec_file.cameras`), checked against the model."""
+    from roadmap.spec_file import cameras
+
+    return cameras(robot, camera, rm.meta.info.get("trm") if isinstance(rm.meta.info, dict) else None)
+
+
+def _picture(pics: dict[str, Path], key: str, what: str, draw) -> bool:
+    """``pics[key] = draw()``; a picture that cannot be drawn is said in one
+    line and left out (pictures are secondary: the plan or map is printed)."""
+    try:
+        pics[key] = Path(draw())
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure of a picture: say which, carry on
+        _warn(f"cannot draw the {what}: {str(exc) or type(exc).__name__}")
+        return False
+    return True
+
+
+def _planned(rm, name: str, robot, plan, goal: np.ndarray) -> _Planned:
+    """The plan with its figures (pictures to come, :func:`_draw_plan`)."""
+    metres = rm.meta.maps[name].get("task", {}).get("kind") == "position"
+    return _Planned(plan, goal, {}, metres, _plan_quality(robot, rm.meta.maps[name], plan))
+
+
+def _draw_plan(rm, name: str, robot, plan, world, goal: np.ndarray, out: Path, cameras, progress: bool):
+    """Write the three plan pictures (the map with the path, postures, GIF),
+    each as it can: one that fails is said in one line and left out.
+
+    ``cameras``: the robot pictures' cameras (a list), or a ``--camera``
+    value to check here (a wrong one then leaves the robot pictures out).
+
+    Returns:
+      The pictures drawn: ``{"map": path, "postures": path, "gif": path}``.
+    """
+    from ngik_jax.errors import NGIKError
     from roadmap.plot import plot_map
     from roadmap.render import animate, render_postures
 
@@ -635,32 +709,56 @@ def _draw_plan(rm, name: str, robot, plan, world, goal: np.ndarray, out: Path, c
     target = _target_point(robot, desc, plan.waypoints[-1], goal)
     start = _task_point(robot, desc, plan.waypoints[0])
     title = f"plan on map {name!r}: {_count(len(plan.nodes), 'roadmap node')}, {plan.duration:.1f} s"
-    pics = {
-        "map": plot_map(rm, out / "plan_map.png", map=name, path_nodes=plan.nodes, goal=goal, start=start, title=title)
-    }
-    with _bar(progress, total=2, desc="rendering", unit="picture", leave=False) as bar:
-        pick = _tiles(len(plan.waypoints))
-        pics["postures"] = out / "plan_postures.png"
-        from roadmap.spec_file import cameras as _cameras
+    pics: dict[str, Path] = {}
+    _picture(
+        pics,
+        "map",
+        "map with the plan",
+        lambda: plot_map(
+            rm, out / "plan_map.png", map=name, path_nodes=plan.nodes, goal=goal, start=start, title=title
+        ),
+    )
+    if isinstance(cameras, str):
+        try:
+            cameras = _cameras(robot, cameras, rm)
+        except NGIKError as exc:
+            _warn(f"cannot draw the robot pictures: {exc}")
+            cameras = []
+    if cameras:
+        with _bar(progress, total=2, desc="rendering", unit="picture", leave=False) as bar:
+            pick = _tiles(len(plan.waypoints))
 
-        cameras = _cameras(robot, camera, rm.meta.info.get("trm") if isinstance(rm.meta.info, dict) else None)
-        render_postures(
-            robot,
-            plan.waypoints[pick],
-            pics["postures"],
-            world=world,
-            camera=cameras,
-            labels=_tile_labels(plan, pick),
-            targets=target,
-            size=(360, 270),
-        )
-        bar.update()
-        pics["gif"] = animate(
-            robot, plan.path, out / "plan.gif", times=plan.times, world=world, camera=cameras[0], targets=target
-        )
-        bar.update()
-    metres = rm.meta.maps[name].get("task", {}).get("kind") == "position"
-    return _Planned(plan, goal, pics, metres, _plan_quality(robot, desc, plan))
+            def postures() -> Path:
+                render_postures(
+                    robot,
+                    plan.waypoints[pick],
+                    out / "plan_postures.png",
+                    world=world,
+                    camera=cameras,
+                    labels=_tile_labels(plan, pick),
+                    targets=target,
+                    size=(360, 270),
+                )
+                return out / "plan_postures.png"
+
+            _picture(pics, "postures", "postures along the plan", postures)
+            bar.update()
+            _picture(
+                pics,
+                "gif",
+                "animation",
+                lambda: animate(
+                    robot,
+                    plan.path,
+                    out / "plan.gif",
+                    times=plan.times,
+                    world=world,
+                    camera=cameras[0],
+                    targets=target,
+                ),
+            )
+            bar.update()
+    return pics
 
 
 def _plan_quality(robot, desc: dict[str, Any], plan):
@@ -748,12 +846,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     _check_dim(goal, rm.task_dim(name), "--goal")
     start = _start_posture(args.start, rm, name, robot)
     world = _world(robot, args.move_obstacle)
+    cameras = _cameras(robot, args.camera, rm)  # a wrong --camera is refused before the work
     checker = _checker(robot, loaded.spec, world)
     out = Path(args.out) if args.out else Path(args.mapfile).resolve().parent
     plan = _plan(rm, name, robot, checker, world, start, goal, not args.quiet)
-    planned = _draw_plan(rm, name, robot, plan, world, goal, out, args.camera, not args.quiet)
-    _print_plan(planned)
-    _print_pictures(planned.pictures)
+    _print_plan(_planned(rm, name, robot, plan, goal))  # printed before the pictures, whatever becomes of them
+    _print_pictures(_draw_plan(rm, name, robot, plan, world, goal, out, cameras, not args.quiet))
     return 0
 
 
@@ -793,26 +891,31 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     loaded, names = _load(args.mapfile, args.map, one=False)
     rm = loaded.roadmap
+    camera = _cameras(loaded.robot, args.camera, rm)[0]  # a wrong --camera is refused before drawing
     out = Path(args.out) if args.out else Path(args.mapfile).resolve().parent
     dims = None if args.dims is None else tuple(int(d) for d in args.dims)
     pics: dict[str, Path] = {}
+    failed = 0
     for name in names:
-        pics[f"map {name}"] = plot_map(rm, out / f"{name}_map.png", map=name, dims=dims)
+        failed += not _picture(
+            pics,
+            f"map {name}",
+            f"picture of map {name!r}",
+            lambda: plot_map(rm, out / f"{name}_map.png", map=name, dims=dims),
+        )
         ids = rm.nodes_in_map(name)
         if len(ids):
             pick = ids[_spread(np.asarray(rm.tasks[name]), _PLAN_TILES)]
             labels = [f"node {i}: t=(" + ", ".join(f"{v:.2f}" for v in rm.graph.nodes[int(i)]["t"]) + ")" for i in pick]
-            pics[f"nodes {name}"] = out / f"{name}_nodes.png"
-            from roadmap.spec_file import cameras as _cameras
+            path = out / f"{name}_nodes.png"
 
-            camera = _cameras(
-                loaded.robot, args.camera, rm.meta.info.get("trm") if isinstance(rm.meta.info, dict) else None
-            )[0]
-            render_postures(
-                loaded.robot, rm.postures[pick], pics[f"nodes {name}"], camera=camera, labels=labels, size=(400, 300)
-            )
+            def nodes() -> Path:
+                render_postures(loaded.robot, rm.postures[pick], path, camera=camera, labels=labels, size=(400, 300))
+                return path
+
+            failed += not _picture(pics, f"nodes {name}", f"node postures of map {name!r}", nodes)
     _print_pictures(pics)
-    return 0
+    return 2 if failed else 0
 
 
 # --------------------------------------------------------------------------- #
@@ -897,7 +1000,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             _say(f"  {exc}")
     if plan is None:
         raise failure
-    planned = _draw_plan(rm, name, robot, plan, b.world, goal, out, args.camera, progress)
+    planned = _planned(rm, name, robot, plan, goal)
+    planned.pictures = _draw_plan(rm, name, robot, plan, b.world, goal, out, args.camera, progress)
     _print_build(b)
     _print_plan(planned)
     print(f"total time {time.perf_counter() - t0:.0f} s; pictures and the map are in {out.resolve()}:")

@@ -47,7 +47,11 @@ from .plot import plot_map  # the public path roadmap.render.plot_map (defined i
 
 __all__ = [
     "BACKENDS",
+    "FREE_CAMERA",
     "animate",
+    "camera_id",
+    "camera_names",
+    "default_camera",
     "plot_map",
     "render_backend",
     "render_frames",
@@ -58,6 +62,15 @@ BACKENDS = ("auto", "mujoco", "matplotlib")
 """Values of the ``backend`` argument: ``"auto"`` (MuJoCo's OpenGL renderer
 when a context can be made, else matplotlib), ``"mujoco"`` (fail if no GL
 context) and ``"matplotlib"`` (always the drawing of the geoms)."""
+
+FREE_CAMERA = "free"
+"""The camera name of MuJoCo's free camera (``mjCAMERA_FREE``), which every
+model has besides its own (unless one of them is called ``"free"``): it
+looks at the robot, from the model's ``<visual><global azimuth elevation>``
+(MuJoCo's defaults 90 and -45 degrees: from -y, 45 degrees above), at the
+distance that fits the bounding box of the robot's moving geoms over the
+drawn postures (and the targets) in its field of view (``<visual><global
+fovy>``)."""
 
 _GL_NAMES = ("egl", "osmesa", "glfw")
 _QUALITIES = ("high", "fast")
@@ -84,12 +97,29 @@ def render_backend() -> str:
     return _gl_state["backend"] or "matplotlib"
 
 
+def camera_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The cameras a picture of ``model`` can use: the model's own (an
+    unnamed one as ``#K``, its id), then :data:`FREE_CAMERA` (unless a camera
+    of the model takes that name)."""
+    names = tuple(model.camera(i).name or f"#{i}" for i in range(model.ncam))
+    return names if FREE_CAMERA in names else (*names, FREE_CAMERA)
+
+
+def default_camera(model: mujoco.MjModel) -> str | int:
+    """The camera of pictures drawn without one: the model's ``"front"``, else
+    its first camera (by id), else :data:`FREE_CAMERA`."""
+    names = [model.camera(i).name for i in range(model.ncam)]
+    if "front" in names:
+        return "front"
+    return 0 if model.ncam else FREE_CAMERA
+
+
 def render_frames(
     robot: Any,
     postures: Any,
     *,
     world: Any = None,
-    camera: str | int = "front",
+    camera: str | int | None = None,
     size: tuple[int, int] = (480, 360),
     targets: Any = None,
     backend: str = "auto",
@@ -103,7 +133,11 @@ def render_frames(
       world: a :class:`~ngik_jax.World` (mocap poses of the world objects);
         None for the poses written in the model file.
       camera: a camera of the model, by name (the iCub scenes have
-        ``"front"`` and ``"side"``) or id.
+        ``"front"`` and ``"side"``; an unnamed one as ``"#K"``) or id, or
+        :data:`FREE_CAMERA` (``"free"``: MuJoCo's free camera aimed at the
+        robot, one view for all the postures); None (default):
+        :func:`default_camera` (``"front"``, else the model's first camera,
+        else ``"free"``: pictures work on a model without cameras).
       size: (width, height) of each image, pixels.
       targets: (P, 3) points (world frame, meters) to mark with small red
         spheres, e.g. a reach goal; or None.
@@ -116,13 +150,14 @@ def render_frames(
 
     Raises:
       ShapeError, InvalidParameterError: bad postures, size, targets, world.
-      UnknownNameError: no such camera.
+      UnknownNameError: no such camera (the message lists
+        :func:`camera_names`).
       RuntimeError: ``backend="mujoco"`` and no OpenGL context can be made.
     """
     q = np.asarray(robot.check_posture(postures))
     q = q[None] if q.ndim == 1 else q.reshape(-1, robot.n_motors)
     width, height = _check_size(robot.mj_model, size)
-    cam = _camera_id(robot.mj_model, camera)
+    cam = camera_id(robot.mj_model, camera)
     pts = _check_targets(targets)
     if backend not in BACKENDS:
         raise unknown_name("render backend", str(backend), BACKENDS)
@@ -130,6 +165,7 @@ def render_frames(
         raise unknown_name("render quality", str(quality), _QUALITIES)
     data = mujoco.MjData(robot.mj_model)
     _set_world(robot.mj_model, data, world)
+    view = _View.fixed(robot.mj_model, cam) if cam >= 0 else _View.free(robot, data, q, pts)
     draw = None if backend == "matplotlib" else _mujoco_draw(robot.mj_model, width, height, quality)
     if draw is None and backend == "mujoco":
         raise RuntimeError("no OpenGL context for MuJoCo rendering: " + _gl_errors())
@@ -139,7 +175,7 @@ def render_frames(
         for k, qk in enumerate(q):
             data.qpos[:] = robot.qpos(qk)
             mujoco.mj_forward(robot.mj_model, data)
-            frames[k] = draw(data, cam, pts)
+            frames[k] = draw(data, view, pts)
     finally:
         draw.close()
     return frames
@@ -151,7 +187,7 @@ def render_postures(
     path: str | os.PathLike[str],
     *,
     world: Any = None,
-    camera: str | int | Sequence[str | int] = "front",
+    camera: str | int | Sequence[str | int] | None = None,
     size: tuple[int, int] = (480, 360),
     cols: int | None = None,
     labels: Sequence[str] | None = None,
@@ -171,8 +207,9 @@ def render_postures(
       postures: (K, n_motors) postures, radians (e.g. ``plan.waypoints``).
       path: the PNG file to write (parent folders are created).
       world: a :class:`~ngik_jax.World`, or None for the model's poses.
-      camera: camera name or id (``"front"``, ``"side"`` on the iCub), or a
-        list of them.
+      camera: camera name or id (``"front"``, ``"side"`` on the iCub;
+        ``"free"`` on any model), or a list of them; None: the default of
+        :func:`render_frames`.
       size: (width, height) of one tile, pixels.
       cols: tiles per row; default ``min(K, 4)`` for one camera, K for several.
       labels: K strings written on the tiles, or None for ``"k/K"``.
@@ -187,6 +224,8 @@ def render_postures(
       ShapeError, InvalidParameterError, UnknownNameError: see
       :func:`render_frames`; also wrong number of labels, cols < 1.
     """
+    if camera is None:
+        camera = default_camera(robot.mj_model)
     cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera]
     k = len(np.asarray(robot.check_posture(postures)).reshape(-1, robot.n_motors))
     if not cameras:
@@ -217,7 +256,7 @@ def animate(
     fps: float = 20.0,
     world: Any = None,
     times: Any = None,
-    camera: str | int = "front",
+    camera: str | int | None = None,
     size: tuple[int, int] = (320, 240),
     max_frames: int = 60,
     targets: Any = None,
@@ -240,7 +279,8 @@ def animate(
       fps: frames per second when ``times`` is None.
       world: a :class:`~ngik_jax.World`, or None for the model's poses.
       times: (M,) non-decreasing time stamps, seconds (``plan.times``), or None.
-      camera: camera name or id.
+      camera: camera name or id, or ``"free"``; None: the default of
+        :func:`render_frames`.
       size: (width, height) of the frames, pixels.
       max_frames: most frames in the GIF.
       targets: (P, 3) world points marked with red spheres, or None.
@@ -309,15 +349,98 @@ def _check_size(model: mujoco.MjModel, size: Any) -> tuple[int, int]:
     return width, height
 
 
-def _camera_id(model: mujoco.MjModel, camera: str | int) -> int:
-    names = [model.camera(i).name for i in range(model.ncam)]
+def camera_id(model: mujoco.MjModel, camera: str | int | None) -> int:
+    """The id of a camera of ``model`` (see :func:`render_frames`), or -1 for :data:`FREE_CAMERA`.
+
+    Raises:
+      UnknownNameError: no such camera; the message lists :func:`camera_names`.
+    """
+    if camera is None:
+        camera = default_camera(model)
+    names = camera_names(model)
     if isinstance(camera, (int, np.integer)) and not isinstance(camera, bool):
         if 0 <= int(camera) < model.ncam:
             return int(camera)
-        raise UnknownNameError(f"camera id {camera} out of range: the model has {model.ncam}")
-    if camera not in names:
-        raise unknown_name("camera", str(camera), names)
-    return names.index(camera)
+        shown = ", ".join(repr(n) for n in names)
+        raise UnknownNameError(f"camera id {camera} out of range: the model has {model.ncam} (cameras: {shown})")
+    if not isinstance(camera, str):
+        raise unknown_name("camera", repr(camera), names)
+    own = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) if camera else -1
+    if own >= 0:
+        return own
+    if camera.startswith("#") and camera[1:].isdigit() and int(camera[1:]) < model.ncam:
+        return int(camera[1:])
+    if camera == FREE_CAMERA:
+        return -1
+    raise unknown_name("camera", camera, names)
+
+
+class _View:
+    """Where a picture looks from: a fixed camera of the model (``cam >= 0``)
+    or MuJoCo's free camera (``cam == -1``: lookat, distance, azimuth,
+    elevation in degrees), and the field of view ``fovy`` (degrees)."""
+
+    def __init__(self, cam: int, fovy: float, lookat=None, distance=0.0, azimuth=0.0, elevation=0.0) -> None:
+        self.cam, self.fovy = cam, float(fovy)
+        self.lookat, self.distance = np.zeros(3) if lookat is None else np.asarray(lookat, float), float(distance)
+        self.azimuth, self.elevation = float(azimuth), float(elevation)
+
+    @classmethod
+    def fixed(cls, model: mujoco.MjModel, cam: int) -> _View:
+        return cls(cam, float(model.cam_fovy[cam]))
+
+    @classmethod
+    def free(cls, robot: Any, data: mujoco.MjData, q: np.ndarray, targets: np.ndarray) -> _View:
+        """MuJoCo's free camera (``mjv_defaultFreeCamera``: the model's
+        azimuth and elevation) aimed at the centre of the bounding box of the
+        robot's geoms over the postures ``q`` and the targets, far enough for
+        the box's enclosing sphere to fit the field of view."""
+        model = robot.mj_model
+        cam = mujoco.MjvCamera()
+        mujoco.mjv_defaultFreeCamera(model, cam)
+        lo, hi = _robot_box(robot, data, q, targets)
+        fovy = float(model.vis.global_.fovy)
+        if lo is None:  # nothing to look at: MuJoCo's own choice (the model's centre and extent)
+            return cls(-1, fovy, np.array(cam.lookat), cam.distance, cam.azimuth, cam.elevation)
+        radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.05)
+        distance = radius / math.sin(math.radians(max(fovy, 10.0)) / 2)
+        return cls(-1, fovy, (lo + hi) / 2, distance, cam.azimuth, cam.elevation)
+
+    def towards_camera(self, data: mujoco.MjData) -> np.ndarray:
+        """(3,) unit vector from the scene towards the camera."""
+        if self.cam >= 0:
+            return np.array(data.cam_xmat[self.cam]).reshape(3, 3)[:, 2]
+        az, el = math.radians(self.azimuth), math.radians(self.elevation)
+        return -np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def _robot_box(robot: Any, data: mujoco.MjData, q: np.ndarray, targets: np.ndarray):
+    """(lo, hi) corners (3,) of the bounding box of the robot's visible geoms
+    (those on moving bodies; every non-plane geom when none moves) over the
+    postures ``q`` (K, n_motors), and of ``targets``; (None, None) when empty."""
+    model = robot.mj_model
+    moving = _moving_bodies(model)
+    shown = [
+        g
+        for g in range(model.ngeom)
+        if model.geom_rgba[g, 3] > 0 and int(model.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
+    ]
+    geoms = np.array([g for g in shown if moving[model.geom_bodyid[g]]] or shown, dtype=int)
+    points = [targets]
+    if len(geoms):
+        aabb = np.asarray(model.geom_aabb)[geoms]  # (G, 6): centre and half sizes in the geom's frame
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        local = aabb[:, None, :3] + signs[None] * aabb[:, None, 3:]  # (G, 8, 3) corners
+        for qk in q:
+            data.qpos[:] = robot.qpos(qk)
+            mujoco.mj_kinematics(model, data)
+            rot = np.asarray(data.geom_xmat)[geoms].reshape(-1, 3, 3)
+            corners = np.einsum("gij,gkj->gki", rot, local) + np.asarray(data.geom_xpos)[geoms][:, None]
+            points.append(corners.reshape(-1, 3))
+    pts = np.concatenate(points)
+    if not len(pts):
+        return None, None
+    return pts.min(0), pts.max(0)
 
 
 def _check_targets(targets: Any) -> np.ndarray:
@@ -402,7 +525,7 @@ def _gl_errors() -> str:
 
 class _MujocoDraw:
     """MuJoCo's offscreen renderer (what ``mujoco.Renderer`` does) on a given
-    GL context; ``__call__(data, camera_id, targets) -> (H, W, 3) uint8``."""
+    GL context; ``__call__(data, view, targets) -> (H, W, 3) uint8``."""
 
     def __init__(self, model: mujoco.MjModel, ctx, width: int, height: int, effects: bool) -> None:
         self.model, self.ctx = model, ctx
@@ -412,14 +535,20 @@ class _MujocoDraw:
         self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = effects
         self.option, self.perturb = mujoco.MjvOption(), mujoco.MjvPerturb()
         self.camera = mujoco.MjvCamera()
-        self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
         self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.con)
         self.rgb = np.empty((height, width, 3), np.uint8)
 
-    def __call__(self, data: mujoco.MjData, cam: int, targets: np.ndarray) -> np.ndarray:
+    def __call__(self, data: mujoco.MjData, view: _View, targets: np.ndarray) -> np.ndarray:
         self.ctx.make_current()
-        self.camera.fixedcamid = cam
+        if view.cam >= 0:
+            self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self.camera.fixedcamid = view.cam
+        else:
+            self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+            self.camera.lookat[:] = view.lookat
+            self.camera.distance = view.distance
+            self.camera.azimuth, self.camera.elevation = view.azimuth, view.elevation
         mujoco.mjv_updateScene(
             self.model, data, self.option, self.perturb, self.camera, mujoco.mjtCatBit.mjCAT_ALL, self.scene
         )
@@ -461,7 +590,7 @@ class _MplDraw:
         moving = _moving_bodies(model)
         self.robot = [i for i, g in enumerate(self.geoms) if moving[model.geom_bodyid[g]]]
 
-    def __call__(self, data: mujoco.MjData, cam: int, targets: np.ndarray) -> np.ndarray:
+    def __call__(self, data: mujoco.MjData, view: _View, targets: np.ndarray) -> np.ndarray:
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
         w, h = self.size
@@ -469,12 +598,12 @@ class _MplDraw:
         canvas = FigureCanvasAgg(fig)
         ax = fig.add_axes((0, 0, 1, 1), projection="3d")
         faces, colours = [], []
-        view = np.array(data.cam_xmat[cam]).reshape(3, 3)[:, 2]  # towards the camera
+        towards = view.towards_camera(data)
         for g in self.geoms:
             quads = _geom_quads(self.model, data, g)
             normals = np.cross(quads[:, 1] - quads[:, 0], quads[:, 2] - quads[:, 0])
             normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
-            shade = 0.45 + 0.55 * np.abs(normals @ _unit(view + np.array([0, 0, 0.6])))
+            shade = 0.45 + 0.55 * np.abs(normals @ _unit(towards + np.array([0, 0, 0.6])))
             rgba = np.tile(self.model.geom_rgba[g], (len(quads), 1))
             rgba[:, :3] *= shade[:, None]
             faces.append(quads)
@@ -486,7 +615,7 @@ class _MplDraw:
         if len(targets):
             ax.scatter(*targets.T, color=_TARGET_RGBA, s=60, depthshade=False)
         focus = [faces[i].reshape(-1, 3) for i in self.robot] or [f.reshape(-1, 3) for f in faces]
-        _frame_view(ax, np.concatenate(focus + [targets, np.zeros((0, 3))]), view, float(self.model.cam_fovy[cam]))
+        _frame_view(ax, np.concatenate(focus + [targets, np.zeros((0, 3))]), towards, view.fovy)
         canvas.draw()
         return np.asarray(canvas.buffer_rgba())[:h, :w, :3].copy()
 

@@ -256,19 +256,40 @@ def from_record(info: dict):
 
 
 def cameras(robot, camera: str, info: dict | None = None) -> list:
-    """The cameras ``trm`` draws with: ``camera``, or for ``"both"`` the map file's
-    ``[render] cameras`` (from a map file's ``info``), the iCub's ``front`` and
-    ``side``, or the model's first two cameras."""
-    if camera != "both":
-        return [camera]
-    if isinstance(info, dict) and "spec_toml" in info:
-        listed = tomllib.loads(info["spec_toml"]).get("render", {}).get("cameras")
-        if listed:
-            return list(listed)
+    """The cameras ``trm`` draws with, checked against the robot's model.
+
+    Args:
+      robot: the robot.
+      camera: a camera of the model (by name, or ``#K`` for an unnamed one),
+        ``"free"`` (:data:`roadmap.render.FREE_CAMERA`: MuJoCo's free camera
+        aimed at the robot, on any model), or ``"both"``: the map file's
+        ``[render] cameras`` (from a map file's ``info``), else the iCub's
+        ``front`` and ``side``, else the model's first two cameras, else (a
+        model without cameras) ``["free"]``.
+      info: a map file's ``meta.info["trm"]``, or None.
+
+    Returns:
+      The camera names (ids for unnamed cameras), at least one.
+
+    Raises:
+      UnknownNameError: a camera the model does not have; the message lists
+        the model's cameras and ``free``.
+    """
+    from .render import FREE_CAMERA, camera_id
+
     m = robot.mj_model
-    names = [m.camera(i).name for i in range(m.ncam)]
-    if {"front", "side"} <= set(names):
-        return ["front", "side"]
-    if not names:
-        raise ModelError(f"robot {robot.name!r} has no camera to draw with: add one to the model")
-    return names[:2]
+    if camera != "both":
+        listed = [camera]
+    else:
+        listed = None
+        if isinstance(info, dict) and "spec_toml" in info:
+            listed = tomllib.loads(info["spec_toml"]).get("render", {}).get("cameras")
+        names = [m.camera(i).name for i in range(m.ncam)]
+        if not listed:
+            if {"front", "side"} <= set(names):
+                listed = ["front", "side"]
+            else:
+                listed = [name or i for i, name in enumerate(names[:2])] or [FREE_CAMERA]
+    for cam in listed:
+        camera_id(m, cam)  # raises, naming the model's cameras
+    return list(listed)

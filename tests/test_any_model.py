@@ -154,3 +154,127 @@ def test_a_map_file_takes_keyframes_by_index_for_hold_and_home():
         spec_file.loads(MAP_TOML.replace("home = 0", 'home = "ready"'))
     with pytest.warns(nj.HomeCollisionWarning, match="fore:geom0|world:geom1"):
         spec_file.loads(MAP_TOML.replace("home = 0", "home = [0.0, 0.0, 0.0]"))
+
+
+# ------------------------------------------------------------- pictures
+
+
+def test_a_model_without_cameras_is_drawn_with_the_free_camera(tmp_path):
+    from roadmap import render
+
+    robot, _ = load()
+    assert robot.mj_model.ncam == 0
+    assert render.camera_names(robot.mj_model) == ("free",) and render.default_camera(robot.mj_model) == "free"
+    q = np.stack([robot.home, [0.8, -1.4, 0.0]])  # the keyframe; turned, the arm raised
+    for backend in ("auto", "matplotlib"):
+        frames = render.render_frames(robot, q, size=(96, 72), backend=backend, quality="fast")
+        assert frames.shape == (2, 72, 96, 3) and frames[0].std() > 10, backend
+        changed = np.abs(frames[0].astype(int) - frames[1]).sum(-1) > 30
+        assert changed.mean() > 0.01, backend  # the arm moved (one view for both postures)
+    grid = render.render_postures(robot, q, tmp_path / "two.png", size=(96, 72), quality="fast")  # the default
+    assert grid.shape == (72, 192, 3)
+    with pytest.raises(nj.UnknownNameError, match=r"unknown camera 'front'; valid names: 'free'"):
+        render.render_frames(robot, q, camera="front")
+    with pytest.raises(nj.UnknownNameError, match=r"camera id 0 out of range: the model has 0 \(cameras: 'free'\)"):
+        render.render_frames(robot, q, camera=0)
+
+
+def test_camera_lists_name_the_models_own_cameras_and_free():
+    from roadmap import render, spec_file
+
+    robot, _ = load()
+    assert spec_file.cameras(robot, "both") == ["free"] and spec_file.cameras(robot, "free") == ["free"]
+    xml = BARE.read_text().replace("<worldbody>", '<worldbody><camera name="top" pos="0 0 2"/><camera pos="1 0 1"/>')
+    one = nj.load_robot(xml)
+    assert render.camera_names(one.mj_model) == ("top", "#1", "free")
+    assert spec_file.cameras(one, "both") == ["top", 1] and spec_file.cameras(one, "#1") == ["#1"]
+    assert render.camera_id(one.mj_model, "#1") == 1 and render.camera_id(one.mj_model, "free") == -1
+    with pytest.raises(nj.UnknownNameError, match=r"did you mean 'top'"):
+        spec_file.cameras(one, "tpo")
+    icub = nj.robots.icub("table")
+    assert spec_file.cameras(icub, "both") == ["front", "side"]
+    with pytest.raises(nj.UnknownNameError, match=r"'front', 'free'|did you mean 'front'"):
+        spec_file.cameras(icub, "frnt")
+
+
+# ------------------------------------------------------ trm, end to end
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """``trm build`` of a tiny map of the bare arm (its zero posture in collision: home given as it)."""
+    from roadmap.cli import main
+
+    folder = tmp_path_factory.mktemp("bare")
+    toml = folder / "bare.toml"
+    toml.write_text(MAP_TOML.replace("home = 0", "home = [0.0, -0.6, 0.6]"))
+    out = folder / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        import io
+        import sys
+
+        err = io.StringIO()
+        mp.setattr(sys, "stderr", err)
+        code = main(["build", str(toml), "--out", str(out), "--nodes", "4", "--quiet", "--connect-k", "3"])
+    return code, out, err.getvalue(), toml
+
+
+def test_trm_build_on_a_model_without_cameras(built):
+    code, out, err, _ = built
+    assert code == 0, err
+    assert (out / "tip_xz.trm").exists() and (out / "tip_xz_map.png").exists()
+    from roadmap import load as load_map
+
+    rm = load_map(out / "tip_xz.trm")
+    assert rm.meta.model_name == "bare_arm" and len(rm) >= 2
+
+
+def test_trm_build_prints_a_home_in_collision(tmp_path, capsys):
+    from roadmap.cli import main
+
+    toml = tmp_path / "bad_home.toml"
+    toml.write_text(MAP_TOML.replace("home = 0", "home = [0.0, 0.0, 0.0]"))
+    code = main(["build", str(toml), "--out", str(tmp_path), "--nodes", "1", "--quiet", "--connect-k", "1"])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("trm: warning:")]
+    assert code == 0, err
+    assert len(lines) == 1 and "home posture (given as home=) is in collision" in lines[0], err
+    assert "fore:geom0|world:geom1" in lines[0] and "Traceback" not in err
+
+
+def test_trm_plan_and_render_on_a_model_without_cameras(built, capsys, tmp_path, monkeypatch):
+    import imageio.v3 as iio
+
+    from roadmap import load as load_map
+    from roadmap.cli import main
+
+    _, out, _, _ = built
+    mapfile = out / "tip_xz.trm"
+    goal = load_map(mapfile).tasks["tip_xz"][-1]
+    goal_arg = f"{goal[0]:.4f},{goal[1]:.4f}"
+    capsys.readouterr()
+    code = main(["plan", str(mapfile), "--goal", goal_arg, "--out", str(tmp_path), "--quiet"])
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    assert "plan:" in stdout and str(tmp_path / "plan.gif") in stdout and "trm: " not in err
+    assert iio.imread(tmp_path / "plan_postures.png").std() > 10  # drawn with the free camera
+
+    code = main(["plan", str(mapfile), "--goal", goal_arg, "--out", str(tmp_path), "--quiet", "--camera", "front"])
+    err = capsys.readouterr().err
+    assert code == 2 and "unknown camera 'front'; valid names: 'free'" in err  # refused before planning
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no way to draw")
+
+    monkeypatch.setattr("roadmap.render.render_postures", broken)
+    code = main(["plan", str(mapfile), "--goal", goal_arg, "--out", str(tmp_path / "p2"), "--quiet"])
+    stdout, err = capsys.readouterr()
+    assert code == 0 and "plan:" in stdout  # the plan, whatever becomes of the pictures
+    assert "trm: warning: cannot draw the postures along the plan: no way to draw" in err
+    assert "postures along the plan" not in stdout and str(tmp_path / "p2" / "plan.gif") in stdout
+    monkeypatch.undo()
+
+    code = main(["render", str(mapfile), "--out", str(tmp_path), "--quiet", "--camera", "free"])
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    assert iio.imread(tmp_path / "tip_xz_nodes.png").std() > 10 and "tip_xz_map.png" in stdout
