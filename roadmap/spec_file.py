@@ -40,10 +40,11 @@ from __future__ import annotations
 import importlib.util
 import inspect
 import tomllib
+import warnings
 from pathlib import Path
 from typing import Any
 
-from ngik_jax.errors import InvalidParameterError, ModelError, unknown_name
+from ngik_jax.errors import HomeCollisionWarning, InvalidParameterError, ModelError, unknown_name
 
 __all__ = ["SUFFIX", "cameras", "from_record", "is_spec_file", "load", "loads", "record"]
 
@@ -104,6 +105,8 @@ def _motor_vector(value: Any, robot_names: tuple[str, ...], what: str, source: s
 
     if value is None:
         return None
+    if what == "home" and (isinstance(value, str) or (isinstance(value, int) and not isinstance(value, bool))):
+        return value  # a keyframe, by name or index (load_robot reads it)
     if isinstance(value, dict):
         out = np.array(default, dtype=float)
         for name, v in value.items():
@@ -113,7 +116,8 @@ def _motor_vector(value: Any, robot_names: tuple[str, ...], what: str, source: s
         return out
     if isinstance(value, list):
         return value
-    raise _fail(source, f"[robot] {what} must be a list (one value per motor) or a table of motor = value")
+    keyframe = " or a keyframe (a name or an index)" if what == "home" else ""
+    raise _fail(source, f"[robot] {what} must be a list (one value per motor){keyframe} or a table of motor = value")
 
 
 def _robot(robot: dict, base: Path, source: str):
@@ -125,8 +129,12 @@ def _robot(robot: dict, base: Path, source: str):
     if motors is not None and (not isinstance(motors, list) or not all(isinstance(x, str) for x in motors)):
         raise _fail(source, "[robot] motors must be a list of joint names")
     kwargs = dict(motors=motors, hold=robot.get("hold"), name=robot.get("name"))
+    overrides = any(robot.get(k) is not None for k in ("lower", "upper", "home", "velocity_limits"))
     try:
-        base_robot = nj.load_robot(path, **kwargs)
+        with warnings.catch_warnings():
+            if overrides:  # the robot is loaded again with them: its warnings (a home in collision) are that one's
+                warnings.simplefilter("ignore", HomeCollisionWarning)
+            base_robot = nj.load_robot(path, **kwargs)
     except ModelError as exc:
         raise ModelError(f"map file {source}: [robot] {exc}") from None
     extra = {}
@@ -248,19 +256,40 @@ def from_record(info: dict):
 
 
 def cameras(robot, camera: str, info: dict | None = None) -> list:
-    """The cameras ``trm`` draws with: ``camera``, or for ``"both"`` the map file's
-    ``[render] cameras`` (from a map file's ``info``), the iCub's ``front`` and
-    ``side``, or the model's first two cameras."""
-    if camera != "both":
-        return [camera]
-    if isinstance(info, dict) and "spec_toml" in info:
-        listed = tomllib.loads(info["spec_toml"]).get("render", {}).get("cameras")
-        if listed:
-            return list(listed)
+    """The cameras ``trm`` draws with, checked against the robot's model.
+
+    Args:
+      robot: the robot.
+      camera: a camera of the model (by name, or ``#K`` for an unnamed one),
+        ``"free"`` (:data:`roadmap.render.FREE_CAMERA`: MuJoCo's free camera
+        aimed at the robot, on any model), or ``"both"``: the map file's
+        ``[render] cameras`` (from a map file's ``info``), else the iCub's
+        ``front`` and ``side``, else the model's first two cameras, else (a
+        model without cameras) ``["free"]``.
+      info: a map file's ``meta.info["trm"]``, or None.
+
+    Returns:
+      The camera names (ids for unnamed cameras), at least one.
+
+    Raises:
+      UnknownNameError: a camera the model does not have; the message lists
+        the model's cameras and ``free``.
+    """
+    from .render import FREE_CAMERA, camera_id
+
     m = robot.mj_model
-    names = [m.camera(i).name for i in range(m.ncam)]
-    if {"front", "side"} <= set(names):
-        return ["front", "side"]
-    if not names:
-        raise ModelError(f"robot {robot.name!r} has no camera to draw with: add one to the model")
-    return names[:2]
+    if camera != "both":
+        listed = [camera]
+    else:
+        listed = None
+        if isinstance(info, dict) and "spec_toml" in info:
+            listed = tomllib.loads(info["spec_toml"]).get("render", {}).get("cameras")
+        names = [m.camera(i).name for i in range(m.ncam)]
+        if not listed:
+            if {"front", "side"} <= set(names):
+                listed = ["front", "side"]
+            else:
+                listed = [name or i for i, name in enumerate(names[:2])] or [FREE_CAMERA]
+    for cam in listed:
+        camera_id(m, cam)  # raises, naming the model's cameras
+    return list(listed)
