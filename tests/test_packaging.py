@@ -40,8 +40,16 @@ def test_every_model_file_ships_as_package_data():
         for pattern in patterns
         for p in (ROOT / "models" / Path(*pkg.split(".")[2:])).glob(pattern)
     }
-    assert shipped == {p.relative_to(ROOT / "models") for p in (ROOT / "models").rglob("*.xml")}
-    assert len(shipped) >= 7
+    xml = {p for p in shipped if p.suffix == ".xml"}
+    assert xml == {p.relative_to(ROOT / "models") for p in (ROOT / "models").rglob("*.xml")}
+    assert len(xml) >= 7
+    # vendored models ship whole (meshes too), each folder with its license and README
+    third_party = ROOT / "models" / "third_party"
+    vendored = {p.relative_to(ROOT / "models") for p in third_party.rglob("*") if p.is_file()}
+    vendored = {p for p in vendored if "__pycache__" not in p.parts}
+    assert vendored <= shipped
+    for folder in {p.parts[1] for p in vendored}:
+        assert {Path("third_party", folder, "LICENSE"), Path("third_party", folder, "README.md")} <= vendored
 
 
 def test_the_robots_load_their_models_from_one_package():
