@@ -89,10 +89,11 @@ def dm_control_path(*parts: str) -> str:
     return os.path.join(os.path.dirname(dm_control.__file__), *parts)
 
 
-def cmu_humanoid():
+def cmu_humanoid(**kw):
+    """The CMU humanoid, torso and right arm as motors; ``kw`` go to ``load_robot``."""
     import ngik_jax as nj
 
-    return nj.load_robot(dm_control_path("suite", "humanoid_CMU.xml"), motors=CMU_TORSO + CMU_RIGHT_ARM)
+    return nj.load_robot(dm_control_path("suite", "humanoid_CMU.xml"), motors=CMU_TORSO + CMU_RIGHT_ARM, **kw)
 
 
 def cmu_cost(robot):
