@@ -435,11 +435,14 @@ def bench_distances(robot, *, margin: float, near_samples: int, max_postures: in
             ref[i] = [mujoco.mj_geomDistance(m, d, a, b, 1.0, None) for a, b in pairs]
         ref_all.append(np.minimum(ref, 1.0))  # the library clips at 1 m
         n_post += chunk
-        n_near += int(np.sum(np.abs(ref_all[-1]) <= margin))
+        n_near += int(np.sum((ref_all[-1] >= 0) & (ref_all[-1] <= margin)))
     ours, ref = np.concatenate(ours_all), np.concatenate(ref_all)
     err = np.abs(ours - ref)
     sign = (ours < 0) != (ref < 0)
-    near = np.abs(ref) <= margin
+    # Separated samples measure the accuracy; penetrating ones only the sign
+    # (GJK pairs return a bound on the depth there, MuJoCo the depth: see above).
+    apart, inside = ref >= 0, ref < 0
+    near = apart & (ref <= margin)
 
     def stats(mask):
         return dict(
@@ -454,17 +457,20 @@ def bench_distances(robot, *, margin: float, near_samples: int, max_postures: in
         pairs=len(pairs),
         margin_m=margin,
         near=stats(near),
-        all=stats(np.ones_like(near)),
+        near_penetrating=stats(inside & (ref >= -margin)),
+        all=stats(apart),
+        all_penetrating=stats(inside),
         near_by_type=by_type,
         fraction_under={f"{c}cm": float(np.mean(ref < c / 100)) for c in (2, 5, 10)},
         seconds=time.perf_counter() - t,
     )
     print(
-        f"  distances vs mj_geomDistance, {n_post} postures: within {margin * 100:.0f} cm max "
+        f"  distances vs mj_geomDistance, {n_post} postures: apart by at most {margin * 100:.0f} cm, max error "
         f"{out['near']['max_abs_err_mm']:.4f} mm over {out['near']['samples']} samples "
-        f"({out['near']['sign_disagreements']} sign disagreements); all pairs max {out['all']['max_abs_err_mm']:.4f} mm "
-        f"({out['all']['sign_disagreements']} sign); under 2/5/10 cm "
-        + "/".join(f"{v:.1%}" for v in out["fraction_under"].values()),
+        f"({out['near']['sign_disagreements']} sign disagreements); all apart pairs max "
+        f"{out['all']['max_abs_err_mm']:.4f} mm ({out['all']['sign_disagreements']} sign); penetrating "
+        f"{out['all_penetrating']['samples']} samples, {out['all_penetrating']['sign_disagreements']} sign "
+        "disagreements; under 2/5/10 cm " + "/".join(f"{v:.1%}" for v in out["fraction_under"].values()),
         flush=True,
     )
     return out
@@ -591,12 +597,16 @@ def markdown(name: str, r: dict) -> str:
         lines.append(f"| GIL released by mj_forward | {'yes' if c['gil']['released'] else 'no'} | |")
     dist = r.get("distances")
     if dist:
-        nr, al = dist["near"], dist["all"]
+        nr, al, pn, pa = (dist[k] for k in ("near", "all", "near_penetrating", "all_penetrating"))
+        cm = f"{dist['margin_m'] * 100:.0f} cm"
         lines += [
-            f"| distance error within {dist['margin_m'] * 100:.0f} cm: max (mm), sign disagreements | "
+            f"| distance error, apart by 0 to {cm}: max (mm), sign disagreements | "
             f"{nr['max_abs_err_mm']:.3g}, {nr['sign_disagreements']} of {nr['samples']} | |",
-            f"| distance error, all pairs: max (mm), sign disagreements | "
+            f"| distance error, all pairs apart: max (mm), sign disagreements | "
             f"{al['max_abs_err_mm']:.3g}, {al['sign_disagreements']} of {al['samples']} | |",
+            f"| penetrating by up to {cm}, all penetrating: sign disagreements (depth error, mm) | "
+            f"{pn['sign_disagreements']} of {pn['samples']} ({pn['max_abs_err_mm']:.3g}), "
+            f"{pa['sign_disagreements']} of {pa['samples']} ({pa['max_abs_err_mm']:.3g}) | |",
             "| true distance under 2 / 5 / 10 cm (random postures) | "
             + " / ".join(f"{v:.1%}" for v in dist["fraction_under"].values())
             + " | |",
