@@ -592,7 +592,7 @@ def markdown(name: str, r: dict) -> str:
                 if "speedup" in k:
                     lines.append(f"| C MuJoCo {mode}, {k} | {v:.2f}x | |")
                     continue
-                ratios = ", ".join(f"{best[b] / v:.2f} at {b}" for b in best)
+                ratios = ", ".join(f"{best[b] / v:.3g} at {b}" for b in best)
                 lines.append(f"| C MuJoCo {mode}, {k} (postures/s) | {v:.3g} | {ratios} |")
         lines.append(f"| GIL released by mj_forward | {'yes' if c['gil']['released'] else 'no'} | |")
     dist = r.get("distances")
