@@ -157,13 +157,19 @@ def jaco_cost(robot):
 
 
 def cost_function(robot, cost, forward=None):
-    """``jit(vmap(q -> total cost))``; ``forward(q, world) -> Poses``: default :func:`ngik_jax.forward`."""
+    """``jit(vmap(q -> total cost))``, as a solver evaluates it.
+
+    ``forward(q, world) -> Poses``: default :func:`ngik_jax.forward` with the
+    cost's contact range (what ``Solver`` passes: the broad phase culls pairs
+    beyond it when the robot's is on).
+    """
     import jax
 
     import ngik_jax as nj
 
     world = nj.default_world(robot)
-    fk = (lambda q, w: nj.forward(robot, q, w)) if forward is None else forward
+    reach = cost.contact_range()
+    fk = (lambda q, w: nj.forward(robot, q, w, contact_range=reach)) if forward is None else forward
     return jax.jit(jax.vmap(lambda q: cost.evaluate(fk(q, world), q, world).total))
 
 

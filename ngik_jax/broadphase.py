@@ -11,10 +11,15 @@ in two phases, in one mechanism for every geom type:
 1. **Bound.** Every geom's core shape is enclosed in a *bounding capsule*
    (:func:`bounding_capsule`, fitted once on the host: the shape itself for
    points and segments, the exact enclosing capsule of a cylinder or an
-   ellipsoid, a fitted one around a box's corners or a mesh's hull). The
-   distance between two capsules is a closed form (segment-segment distance
-   less the radii) and a lower bound on the shapes' distance, for every
-   (posture, pair) at a few dozen flops.
+   ellipsoid, a fitted one around a box's corners or a mesh's hull) and an
+   oriented *bounding box* (:func:`bounding_box`: a box is its own). The
+   distance between two capsules (segment-segment distance less the radii)
+   and the largest gap between the two boxes along their six face normals
+   are both lower bounds on the shapes' distance; their maximum is the bound
+   of every (posture, pair), at about a hundred flops. Capsules fit long
+   links and cylinders, boxes the flat and wide parts (a gripper, a base):
+   on a 16-motor bimanual mesh robot, of the (posture, pair) lanes under 0
+   cm, capsules alone kept 7.4 %, both 1.2 % (0.6 % really are).
 2. **Narrow phase on the survivors.** Only the (posture, pair) lanes whose
    bound is under the *contact range* (the largest distance any term of the
    cost reads exactly) go through the exact narrow phase. They are compacted
@@ -39,16 +44,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["CAPACITY", "OVERFLOW", "bounding_capsule", "capacity", "compute_where"]
+__all__ = ["CAPACITY", "OVERFLOW", "bounding_box", "bounding_capsule", "capacity", "compute_where"]
 
-CAPACITY = 0.25
-"""The narrow phase's buffer, as a fraction of the (posture, pair) lanes of a pair kind.
+CAPACITY = 1 / 64
+"""The narrow phase's first buffer, as a fraction of the (posture, pair) lanes of a pair kind.
 
-A chunk of the loop computes this many lanes; a batch whose survivors
-overflow it runs more chunks (exact, slower). The fraction of lanes whose
-bound falls within a 5 cm range is measured by ``benchmarks/real_robots.py``."""
+Every call computes this many lanes of each GJK kind whatever the survivors;
+the rest of a batch whose survivors overflow it runs in chunks of
+:data:`OVERFLOW`. Measured on the 2-core CPU at batch 3000, full cost of a
+cost with no margin (``benchmarks/real_robots.py`` gives the survivors'
+share): 1/64 is the fastest of 1/8 to 1/256 on dm_control's Jaco arm
+(some 0.4 % of lanes survive) and on the 16-motor ALOHA (1.1 %)."""
 
-OVERFLOW = 0.125
+OVERFLOW = 1 / 16
 """The chunks that follow the first one when its buffer overflows, as a fraction of the lanes."""
 
 _SLACK = 1e-5
@@ -145,6 +153,49 @@ def bounding_capsule(shape: str, p: dict, i: int, hull: np.ndarray | None = None
     else:
         raise ValueError(f"unknown shape {shape!r}")
     return np.asarray(c, np.float64), np.asarray(ax, np.float64), float(half), float(r) * (1.0 + _SLACK) + _SLACK
+
+
+def _fit_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A box enclosing ``points`` (V, 3): ``(centre, axes (3, 3) as columns, half sizes)``, the smaller of the
+    points' principal frame and the coordinate frame."""
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    frames = [np.eye(3)]
+    if len(P) >= 3:
+        _, _, vt = np.linalg.svd(P - P.mean(0), full_matrices=False)
+        if len(vt) == 3:
+            frames.append(vt.T)
+    best = None
+    for R in frames:
+        L = P @ R
+        lo, hi = L.min(0), L.max(0)
+        vol = float(np.prod(hi - lo))
+        if best is None or vol < best[0]:
+            best = (vol, R @ (0.5 * (lo + hi)), R, 0.5 * (hi - lo))
+    return best[1], best[2], best[3]
+
+
+def bounding_box(shape: str, p: dict, i: int, hull: np.ndarray | None = None):
+    """An oriented box enclosing one geom's core shape, in the geom's frame.
+
+    Returns:
+      ``(centre (3,), axes (3, 3) as columns, half sizes (3,))`` (m), the
+      sizes grown like :func:`bounding_capsule`'s radius. A box is its own.
+    """
+    eye, zero = np.eye(3), np.zeros(3)
+    if shape == "point":
+        c, R, h = zero, eye, np.zeros(3)
+    elif shape == "segment":
+        c, R, h = zero, eye, np.array([0.0, 0.0, float(p["h"][i])])
+    elif shape == "cylinder":
+        r = float(p["r"][i])
+        c, R, h = zero, eye, np.array([r, r, float(p["h"][i])])
+    elif shape in ("box", "ellipsoid"):
+        c, R, h = zero, eye, np.asarray(p["size"][i], np.float64)
+    elif shape == "mesh":
+        c, R, h = _fit_box(hull)
+    else:
+        raise ValueError(f"unknown shape {shape!r}")
+    return np.asarray(c, np.float64), np.asarray(R, np.float64), np.asarray(h, np.float64) * (1.0 + _SLACK) + _SLACK
 
 
 def _order(mask: jax.Array, length: int) -> tuple[jax.Array, jax.Array]:

@@ -216,21 +216,25 @@ def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict,
 
 
 def _capsule_table(g: dict, ga: np.ndarray, gb: np.ndarray, hulls: dict) -> dict:
-    """The bounding capsules of a GJK kind's core shapes (:func:`ngik_jax.broadphase.bounding_capsule`).
+    """The bounding capsules and boxes of a GJK kind's core shapes (:mod:`ngik_jax.broadphase`).
 
     Each capsule as a segment ``p0 + s d`` (s in [0, 1]) and a radius, A's and
     B's each in its own geom's frame: ``a0``, ``da``, ``b0``, ``db`` (n, 3),
-    ``la``, ``lb`` (n,) the squared lengths, ``rad`` (n,) the two radii summed.
+    ``la``, ``lb`` (n,) the squared lengths, ``rad`` (n,) the two radii summed;
+    each box as its centre ``ca``/``cb`` (n, 3), axes ``Ra``/``Rb`` (n, 3, 3)
+    and half sizes ``ha``/``hb`` (n, 3).
     """
-    out = {k: [] for k in ("a0", "da", "b0", "db", "rad")}
+    out = {k: [] for k in ("a0", "da", "b0", "db", "rad", "ca", "Ra", "ha", "cb", "Rb", "hb")}
     for i in range(len(ga)):
         rad = 0.0
         for side, geom in (("a", ga[i]), ("b", gb[i])):
-            shape = g[f"shape_{side}"]
-            c, ax, half, r = broadphase.bounding_capsule(shape, g[f"p{side}"], i, hulls.get(int(geom)))
+            shape, hull = g[f"shape_{side}"], hulls.get(int(geom))
+            c, ax, half, r = broadphase.bounding_capsule(shape, g[f"p{side}"], i, hull)
             out[f"{side}0"].append(c - half * ax)
             out[f"d{side}"].append(2.0 * half * ax)
             rad += r
+            for key, val in zip("cRh", broadphase.bounding_box(shape, g[f"p{side}"], i, hull)):
+                out[f"{key}{side}"].append(val)
         out["rad"].append(rad)
     cap = {k: np.asarray(v, np.float32) for k, v in out.items()}
     cap["la"] = np.sum(cap["da"].astype(np.float64) ** 2, 1).astype(np.float32)
@@ -539,14 +543,38 @@ def _relative_poses(groups: list[dict], pos, axes, take):
 
 
 def _capsule_bound(cap: dict, Rr, cr, cst):
-    """A lower bound on the core shapes' distance: their bounding capsules' (B's moved into A's frame)."""
+    """A lower bound on the core shapes' distance: the larger of their bounding capsules' and boxes' (in A's frame).
+
+    Capsules: the segment-segment distance less the radii. Boxes: the largest
+    gap between them along the six face normals (separating axes).
+    """
     a0 = tuple(cst(cap["a0"][:, i]) for i in range(3))
     da = tuple(cst(cap["da"][:, i]) for i in range(3))
     bl0 = [cst(cap["b0"][:, j]) for j in range(3)]
     bld = [cst(cap["db"][:, j]) for j in range(3)]
     b0 = tuple(cr[i] + Rr[i][0] * bl0[0] + Rr[i][1] * bl0[1] + Rr[i][2] * bl0[2] for i in range(3))
     db = tuple(Rr[i][0] * bld[0] + Rr[i][1] * bld[1] + Rr[i][2] * bld[2] for i in range(3))
-    return _seg_seg(a0, da, cst(cap["la"]), b0, db, cst(cap["lb"])) - cst(cap["rad"])
+    capsules = _seg_seg(a0, da, cst(cap["la"]), b0, db, cst(cap["lb"])) - cst(cap["rad"])
+    # B's box in A's box frame: axes C = Ra^T Rr Rb, centre T = Ra^T (cr + Rr cb - ca)
+    Ra = [[cst(cap["Ra"][:, i, j]) for j in range(3)] for i in range(3)]
+    Rb = [[cst(cap["Rb"][:, i, j]) for j in range(3)] for i in range(3)]
+    M = [[Rr[i][0] * Rb[0][j] + Rr[i][1] * Rb[1][j] + Rr[i][2] * Rb[2][j] for j in range(3)] for i in range(3)]
+    C = [[Ra[0][i] * M[0][j] + Ra[1][i] * M[1][j] + Ra[2][i] * M[2][j] for j in range(3)] for i in range(3)]
+    cb = [cst(cap["cb"][:, j]) for j in range(3)]
+    t = [cr[i] + Rr[i][0] * cb[0] + Rr[i][1] * cb[1] + Rr[i][2] * cb[2] - cst(cap["ca"][:, i]) for i in range(3)]
+    T = [Ra[0][i] * t[0] + Ra[1][i] * t[1] + Ra[2][i] * t[2] for i in range(3)]
+    ha = [cst(cap["ha"][:, i]) for i in range(3)]
+    hb = [cst(cap["hb"][:, j]) for j in range(3)]
+    A = [[jnp.abs(C[i][j]) for j in range(3)] for i in range(3)]
+    boxes = None
+    for i in range(3):  # A's face normals
+        gap = jnp.abs(T[i]) - ha[i] - (A[i][0] * hb[0] + A[i][1] * hb[1] + A[i][2] * hb[2])
+        boxes = gap if boxes is None else jnp.maximum(boxes, gap)
+    for j in range(3):  # B's
+        proj = C[0][j] * T[0] + C[1][j] * T[1] + C[2][j] * T[2]
+        gap = jnp.abs(proj) - hb[j] - (A[0][j] * ha[0] + A[1][j] * ha[1] + A[2][j] * ha[2])
+        boxes = jnp.maximum(boxes, gap)
+    return jnp.maximum(capsules, boxes)
 
 
 def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
