@@ -92,12 +92,16 @@ ELLIPSOID_ITERATIONS = {"point": 4, "line": 3, "ellipsoid": 6}
 a point's closest point on an ellipsoid), ``line`` (the same on the ellipse an
 ellipsoid looks like along a capsule's axis), ``ellipsoid`` (the normal of two
 ellipsoids' support functions, on the sphere)."""
-GJK_ITERATIONS = {"flat": 10, "curved": 16}
+GJK_ITERATIONS = {"flat": 16, "curved": 16}
 """GJK iterations of a pair kind: ``flat`` when both shapes are polytopes
-(points, segments, boxes, meshes: GJK then ends exactly, box-box pairs in 8
-iterations at most in the tests), ``curved`` when one is a cylinder or an
-ellipsoid (the error falls by a roughly constant factor each iteration; at 16,
-below 0.03 mm in the tests)."""
+(points, segments, boxes, meshes: GJK then ends exactly once it has the
+right simplex), ``curved`` when one is a cylinder or an ellipsoid (the error
+falls by a roughly constant factor each iteration; at 16, below 0.03 mm in
+the tests). Polytopes with large hulls need as many: on the ALOHA's meshes
+(up to 227 hull vertices) separated pairs within 5 cm were off C MuJoCo's
+``mj_geomDistance`` by up to 0.48 mm after 10 iterations, 0.011 mm after 13
+and 0.0003 mm after 16 (2 091 pairs over 400 random postures). With the
+broad phase only the pairs near contact pay for them."""
 
 MESH_CUBE_SIDE = 4
 """Cells per side of each cube face in the meshes' tables of support candidates

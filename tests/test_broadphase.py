@@ -15,7 +15,6 @@ import ngik_jax as nj
 from ngik_jax import broadphase, convex
 from ngik_jax.contacts import build_pair_table, pair_distances
 
-
 GJK_TOL = 1e-5
 """GJK's relative tolerance: computed in another order (gathered lanes), a distance may differ by this much."""
 
