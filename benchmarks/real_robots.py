@@ -419,15 +419,25 @@ def bench_distances(robot, *, margin: float, near_samples: int, max_postures: in
     m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)  # the oracle: native GJK (see docs)
     world = nj.default_world(robot)
     d = _c_setup(m, np.asarray(world.mocap_pos), np.asarray(world.mocap_quat))
-    fk = nj.make_forward(robot)
+    # the distances a cost with this margin sees (the broad phase on: exact within the margin), and the
+    # feasibility of a margin-0 collision term with the broad phase against every pair computed exactly
+    fk = nj.make_forward(robot, contact_range=margin)
+    fk_zero, fk_exact = nj.make_forward(robot, contact_range=0.0), nj.make_forward(robot)
+    same_feasible = n_feasible = 0
     pairs = list(zip(robot.pairs.geom1.tolist(), robot.pairs.geom2.tolist()))
     labels = pair_labels(robot)
     rng = np.random.default_rng(2)
-    ours_all, ref_all, n_post, n_near = [], [], 0, 0
+    ours_all, exact_all, ref_all, n_post, n_near = [], [], [], 0, 0
     t = time.perf_counter()
     while n_near < near_samples and n_post < max_postures:
         Q = robot.random_postures(rng, chunk)
-        ours_all.append(np.asarray(fk(jnp.asarray(Q, jnp.float32), world).contact_dist, np.float64))
+        Qj = jnp.asarray(Q, jnp.float32)
+        ours_all.append(np.asarray(fk(Qj, world).contact_dist, np.float64))
+        free_broad = np.all(np.asarray(fk_zero(Qj, world).contact_dist) >= 0.0, axis=1)
+        exact_all.append(np.asarray(fk_exact(Qj, world).contact_dist, np.float64))
+        free_exact = np.all(exact_all[-1] >= 0.0, axis=1)
+        same_feasible += int(np.sum(free_broad == free_exact))
+        n_feasible += int(np.sum(free_exact))
         ref = np.empty((chunk, len(pairs)))
         for i, qpos in enumerate(robot.qpos(Q)):
             d.qpos[:] = qpos
@@ -436,15 +446,17 @@ def bench_distances(robot, *, margin: float, near_samples: int, max_postures: in
         ref_all.append(np.minimum(ref, 1.0))  # the library clips at 1 m
         n_post += chunk
         n_near += int(np.sum((ref_all[-1] >= 0) & (ref_all[-1] <= margin)))
-    ours, ref = np.concatenate(ours_all), np.concatenate(ref_all)
-    err = np.abs(ours - ref)
-    sign = (ours < 0) != (ref < 0)
+    ours, exact, ref = np.concatenate(ours_all), np.concatenate(exact_all), np.concatenate(ref_all)
+    # within the margin: the broad phase's distances; over all pairs: every pair computed exactly
+    near_any = ref <= margin
+    err = np.abs(np.where(near_any, ours, exact) - ref)
+    sign = (np.where(near_any, ours, exact) < 0) != (ref < 0)
     # Separated samples measure the accuracy; penetrating ones only the sign
     # (GJK pairs return a bound on the depth there, MuJoCo the depth: see above).
     apart, inside = ref >= 0, ref < 0
     near = apart & (ref <= margin)
 
-    def stats(mask):
+    def stats(mask):  # within the margin: the broad phase's distances; beyond it: the exact path's
         return dict(
             samples=int(mask.sum()),
             max_abs_err_mm=float(err[mask].max() * 1e3) if mask.any() else float("nan"),
@@ -462,6 +474,7 @@ def bench_distances(robot, *, margin: float, near_samples: int, max_postures: in
         all_penetrating=stats(inside),
         near_by_type=by_type,
         fraction_under={f"{c}cm": float(np.mean(ref < c / 100)) for c in (2, 5, 10)},
+        feasibility_same=dict(postures=n_post, same=same_feasible, contact_free=n_feasible),
         seconds=time.perf_counter() - t,
     )
     print(
@@ -470,7 +483,9 @@ def bench_distances(robot, *, margin: float, near_samples: int, max_postures: in
         f"({out['near']['sign_disagreements']} sign disagreements); all apart pairs max "
         f"{out['all']['max_abs_err_mm']:.4f} mm ({out['all']['sign_disagreements']} sign); penetrating "
         f"{out['all_penetrating']['samples']} samples, {out['all_penetrating']['sign_disagreements']} sign "
-        "disagreements; under 2/5/10 cm " + "/".join(f"{v:.1%}" for v in out["fraction_under"].values()),
+        "disagreements; under 2/5/10 cm "
+        + "/".join(f"{v:.1%}" for v in out["fraction_under"].values())
+        + f"; contact-free with/without the broad phase the same at {same_feasible} of {n_post} postures",
         flush=True,
     )
     return out
@@ -611,6 +626,12 @@ def markdown(name: str, r: dict) -> str:
             + " / ".join(f"{v:.1%}" for v in dist["fraction_under"].values())
             + " | |",
         ]
+        fs = dist.get("feasibility_same")
+        if fs:
+            lines.append(
+                f"| contact-free (margin 0) the same with and without the broad phase | {fs['same']} of "
+                f"{fs['postures']} postures ({fs['contact_free']} contact-free) | |"
+            )
     s = r.get("solve")
     if s:
         lines.append(
