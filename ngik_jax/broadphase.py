@@ -1,8 +1,8 @@
 """Broad phase of the contact distances: exact distances only where they matter.
 
 Most declared pairs of a real robot are far apart in most postures (on a
-16-motor bimanual mesh robot 2.9 % of (posture, pair) distances are under
-5 cm), and a cost needs a pair's exact distance only near contact: the
+16-motor ALOHA's meshes 3.1 % of random (posture, pair) distances are
+under 5 cm), and a cost needs a pair's exact distance only near contact: the
 collision term counts pairs under its margin, a barrier or clearance term
 reads distances up to its width, and beyond that every term is flat. So the
 distances of the expensive pair kinds (GJK on support functions) are computed
@@ -18,8 +18,9 @@ in two phases, in one mechanism for every geom type:
    are both lower bounds on the shapes' distance; their maximum is the bound
    of every (posture, pair), at about a hundred flops. Capsules fit long
    links and cylinders, boxes the flat and wide parts (a gripper, a base):
-   on a 16-motor bimanual mesh robot, of the (posture, pair) lanes under 0
-   cm, capsules alone kept 7.4 %, both 1.2 % (0.6 % really are).
+   on the 16-motor ALOHA (meshes), at a range of 0 (penetration only),
+   capsules alone kept 7.4 % of the (posture, pair) lanes of 500 random
+   postures, capsules and boxes 1.2 % (0.6 % really penetrate).
 2. **Narrow phase on the survivors.** Only the (posture, pair) lanes whose
    bound is under the *contact range* (the largest distance any term of the
    cost reads exactly) go through the exact narrow phase. They are compacted
@@ -44,20 +45,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["CAPACITY", "OVERFLOW", "bounding_box", "bounding_capsule", "capacity", "compute_where"]
+__all__ = ["CAPACITY", "bounding_box", "bounding_capsule", "capacity", "compute_where"]
 
 CAPACITY = 1 / 64
-"""The narrow phase's first buffer, as a fraction of the (posture, pair) lanes of a pair kind.
+"""The narrow phase's buffer, as a fraction of the (posture, pair) lanes of a pair kind.
 
-Every call computes this many lanes of each GJK kind whatever the survivors;
-the rest of a batch whose survivors overflow it runs in chunks of
-:data:`OVERFLOW`. Measured on the 2-core CPU at batch 3000, full cost of a
-cost with no margin (``benchmarks/real_robots.py`` gives the survivors'
-share): 1/64 is the fastest of 1/8 to 1/256 on dm_control's Jaco arm
-(some 0.4 % of lanes survive) and on the 16-motor ALOHA (1.1 %)."""
-
-OVERFLOW = 1 / 16
-"""The chunks that follow the first one when its buffer overflows, as a fraction of the lanes."""
+A batch runs as many passes of this many lanes as its survivors fill (none
+when none survive). Measured on the 2-core CPU at batch 3000, full cost of a
+cost with no margin: 1/64 was the fastest of 1/8 to 1/256 on dm_control's
+Jaco arm (some 0.4 % of lanes survive) and on the 16-motor ALOHA (1.1 %)."""
 
 _SLACK = 1e-5
 """Bounding radii are grown by this (m) and by the same fraction, so float32 rounding never makes a bound too high."""
@@ -211,9 +207,10 @@ def compute_where(masks, inputs, consts, per_pair, narrow, outputs, fraction: fl
     """Run ``narrow`` on the true lanes of ``masks`` only, in chunks of a fixed capacity.
 
     Several groups of lanes (one per pair kind) are computed together, each
-    with a buffer of its own: a first chunk of :func:`capacity` lanes of each
-    group, always computed; then, only while some group has survivors left
-    (an overflow), a loop over chunks of :data:`OVERFLOW` of the lanes.
+    with a buffer of its own: each pass of one loop takes the next
+    :func:`capacity` survivors of each group, for as many passes as the group
+    with the most survivors needs (none when no lane survives). ``narrow`` is
+    traced once (one copy of it in the compiled program).
 
     Args:
       masks: per group a (n_lanes,) bool array, the lanes to compute.
@@ -224,38 +221,32 @@ def compute_where(masks, inputs, consts, per_pair, narrow, outputs, fraction: fl
         gathered inputs and constants (leading axis the chunk's lanes) to the
         list of their results (pytrees of arrays with that leading axis).
       outputs: per group a pytree of ``jax.ShapeDtypeStruct`` of one lane's results.
-      fraction: the first chunk, as a fraction of each group's lanes (default :data:`CAPACITY`).
+      fraction: the buffer, as a fraction of each group's lanes (default :data:`CAPACITY`).
 
     Returns:
       Per group a pytree of (n_lanes, ...) arrays: ``narrow``'s results on the
       true lanes, zeros elsewhere.
     """
     ns = [int(m.shape[0]) for m in masks]
-    k1 = [capacity(n, fraction) for n in ns]
-    k2 = [capacity(n, OVERFLOW) for n in ns]
-    length = [a + b * (-(-max(n - a, 0) // b)) for n, a, b in zip(ns, k1, k2)]
-    orders, counts = zip(*(_order(m, ln) for m, ln in zip(masks, length)))
+    ks = [capacity(n, fraction) for n in ns]
+    orders, counts = zip(*(_order(m, k * (-(-n // k))) for m, n, k in zip(masks, ns, ks)))
+    passes = jnp.max(jnp.stack([(c + k - 1) // k for c, k in zip(counts, ks)]))
 
-    def chunk(outs, starts, sizes):
-        lanes = [jax.lax.dynamic_slice(o, (s,), (k,)) for o, s, k in zip(orders, starts, sizes)]
+    def body(state):
+        j, outs = state
+        lanes = [jax.lax.dynamic_slice(o, (j * k,), (k,)) for o, k in zip(orders, ks)]
         safe = [jnp.minimum(ln, n - 1) for ln, n in zip(lanes, ns)]
         got = [jax.tree.map(lambda a, s=s: a[s], inp) for inp, s in zip(inputs, safe)]
         pairs = [s // int(b) for s, b in zip(safe, per_pair)]
         cons = [jax.tree.map(lambda c, pr=pr: jnp.asarray(c)[pr], con) for con, pr in zip(consts, pairs)]
         res = narrow(got, cons)
         # padded lanes (index n_lanes) are dropped by the scatter
-        return [
+        outs = [
             jax.tree.map(lambda o, r, ln=ln: o.at[ln].set(r.astype(o.dtype), mode="drop", unique_indices=True), o, r)
             for o, r, ln in zip(outs, res, lanes)
         ]
+        return j + 1, outs
 
     init = [jax.tree.map(lambda s, n=n: jnp.zeros((n,) + tuple(s.shape), s.dtype), out) for n, out in zip(ns, outputs)]
-    outs = chunk(init, [0] * len(ns), k1)
-    more = jnp.max(jnp.stack([(jnp.maximum(c - a, 0) + b - 1) // b for c, a, b in zip(counts, k1, k2)]))
-
-    def body(state):
-        j, outs = state
-        return j + 1, chunk(outs, [a + j * b for a, b in zip(k1, k2)], k2)
-
-    _, outs = jax.lax.while_loop(lambda s: s[0] < more, body, (jnp.zeros((), jnp.int32), outs))
+    _, outs = jax.lax.while_loop(lambda s: s[0] < passes, body, (jnp.zeros((), jnp.int32), init))
     return outs

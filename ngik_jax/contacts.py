@@ -581,23 +581,20 @@ def _capsule_bound(cap: dict, Rr, cr, cst):
     return jnp.maximum(capsules, boxes)
 
 
-def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
-    """GJK on the groups' concatenated pairs (or lanes): ``((dist, gap, v, b_local), offsets)``.
+def _cat(parts):
+    return parts[0] if len(parts) == 1 else jnp.concatenate(parts)
 
-    ``lane`` is None (the pairs' host constants, shaped by ``cst``) or, per
-    group, ``(pa, pb)``: the constants that differ by pair, gathered per lane
-    by the broad phase (:func:`_lane_params`); they travel in GJK's loop
-    state, the shared ones (a mesh's table) stay host constants.
+
+def _offsets(crs) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum([int(np.shape(cr[0])[0]) for cr in crs])]).astype(int)
+
+
+def _gjk_supports(groups: list[dict], offsets: np.ndarray, cst, nb: int):
+    """GJK's support functions of the groups' concatenated pairs (or lanes), each kind on its slice.
+
+    ``data`` is ``(Rr, cr, lane)``: B's pose in A's frame and, per group, the
+    per-lane constants ``(pa, pb)`` that override the kind's host ones.
     """
-    sizes = [int(np.shape(cr[0])[0]) for cr in crs]
-    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-
-    def cat(parts):
-        return parts[0] if len(parts) == 1 else jnp.concatenate(parts)
-
-    Rr = [[cat([R[i][j] for R in Rrs]) for j in range(3)] for i in range(3)]
-    cr = tuple(cat([c[i] for c in crs]) for i in range(3))
-    lane = [({}, {}) for _ in groups] if lane is None else list(lane)
 
     def per_kind(lane_params, u, which):
         """Each kind's support along its slice of ``u``, concatenated."""
@@ -607,7 +604,7 @@ def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
             sl = slice(int(offsets[k]), int(offsets[k + 1]))
             p = {**g[f"p{which}"], **lane_params[k][side]}
             out.append(convex.support(g[f"shape_{which}"], p, tuple(x[sl] for x in u), cst, nb))
-        return tuple(cat([o[i] for o in out]) for i in range(3))
+        return tuple(_cat([o[i] for o in out]) for i in range(3))
 
     def support_a(data, u):
         return per_kind(data[2], u, "a")
@@ -618,8 +615,85 @@ def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
         s = per_kind(lane_params, ub, "b")
         return tuple(cr[i] + Rr[i][0] * s[0] + Rr[i][1] * s[1] + Rr[i][2] * s[2] for i in range(3)), s
 
+    return support_a, support_b
+
+
+def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
+    """GJK on the groups' concatenated pairs (or lanes): ``((dist, gap, v, b_local), offsets)``.
+
+    ``lane`` is None (the pairs' host constants, shaped by ``cst``) or, per
+    group, ``(pa, pb)``: the constants that differ by pair, gathered per lane
+    by the broad phase (:func:`_lane_params`); they travel in GJK's loop
+    state, the shared ones (a mesh's table) stay host constants.
+    """
+    offsets = _offsets(crs)
+    Rr = [[_cat([R[i][j] for R in Rrs]) for j in range(3)] for i in range(3)]
+    cr = tuple(_cat([c[i] for c in crs]) for i in range(3))
+    lane = [({}, {}) for _ in groups] if lane is None else list(lane)
+    support_a, support_b = _gjk_supports(groups, offsets, cst, nb)
     iters = max(g["iters"] for g in groups)
     return convex.gjk(support_a, support_b, (Rr, cr, lane), tuple(-x for x in cr), iters), offsets
+
+
+GJK_FIRST_ITERATIONS = 8
+"""On the broad phase's survivors GJK runs this many iterations on every lane,
+then the rest of its iterations only on the lanes still changing, compacted
+again (:data:`GJK_SECOND_CAPACITY` of them a chunk): on the ALOHA's
+survivors 2 % of the lanes were not done after 8 iterations, 0.4 % after 10."""
+GJK_SECOND_CAPACITY = 1 / 8
+"""The second GJK stage's buffer, as a fraction of the first stage's lanes."""
+
+
+def _split_state(state, offsets):
+    """A concatenated GJK state as one state per group (its slice, and its lane constants)."""
+    *arrays, (Rr, cr, lane) = state
+    return [
+        (jax.tree.map(lambda a, s=slice(int(a0), int(a1)): a[s], (tuple(arrays), Rr, cr)), lane[k])
+        for k, (a0, a1) in enumerate(zip(offsets[:-1], offsets[1:]))
+    ]
+
+
+def _join_state(parts):
+    """The inverse of :func:`_split_state`."""
+    arrays, Rr, cr = jax.tree.map(lambda *xs: _cat(list(xs)), *[p[0] for p in parts])
+    return (*arrays, (Rr, cr, [p[1] for p in parts]))
+
+
+def _gjk_two_stage(groups: list[dict], Rrs, crs, lane):
+    """GJK on gathered lanes: a first stage on all, the remaining iterations only where GJK is not done.
+
+    The same result as :func:`_gjk_run` (a lane that is done no longer changes).
+    """
+    offsets = _offsets(crs)
+    Rr = [[_cat([R[i][j] for R in Rrs]) for j in range(3)] for i in range(3)]
+    cr = tuple(_cat([c[i] for c in crs]) for i in range(3))
+    ident = lambda c: c  # noqa: E731
+    support_a, support_b = _gjk_supports(groups, offsets, ident, 0)
+    iters = max(g["iters"] for g in groups)
+    first = min(GJK_FIRST_ITERATIONS, iters)
+    state = convex.gjk_iterate(
+        support_a, support_b, convex.gjk_start(support_a, support_b, (Rr, cr, list(lane)), tuple(-x for x in cr)), first
+    )
+    if iters > first:
+        parts = _split_state(state, offsets)
+        todo = [~convex.gjk_done(_join_state([p])) for p in parts]
+        shapes = [jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape[1:], a.dtype), p) for p in parts]
+
+        def more(got, _):
+            sa, sb = _gjk_supports(groups, _offsets([g[0][2] for g in got]), ident, 0)
+            return _split_state(
+                convex.gjk_iterate(sa, sb, _join_state(got), iters - first), _offsets([g[0][2] for g in got])
+            )
+
+        done = broadphase.compute_where(
+            todo, parts, [{} for _ in parts], [1] * len(parts), more, shapes, GJK_SECOND_CAPACITY
+        )
+        parts = [
+            jax.tree.map(lambda new, old, t=t: jnp.where(t.reshape(t.shape + (1,) * (old.ndim - 1)), new, old), d, p)
+            for d, p, t in zip(done, parts, todo)
+        ]
+        state = _join_state(parts)
+    return convex.gjk_result(state), offsets
 
 
 def _distance_jvp(dist, v, bl, dRr, dcr):
@@ -663,7 +737,7 @@ def _gjk_exact_near(groups: list[dict], Rrs, crs, masks):
     one = {"dist": f32, "v": (f32,) * 3, "bl": (f32,) * 3}
 
     def narrow(got, cons):
-        (dist, _, v, bl), off = _gjk_run(groups, [g[0] for g in got], [g[1] for g in got], cons, lambda c: c, 0)
+        (dist, _, v, bl), off = _gjk_two_stage(groups, [g[0] for g in got], [g[1] for g in got], cons)
         return [
             {"dist": dist[a:b], "v": tuple(x[a:b] for x in v), "bl": tuple(x[a:b] for x in bl)}
             for a, b in zip(off[:-1], off[1:])

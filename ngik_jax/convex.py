@@ -51,6 +51,10 @@ __all__ = [
     "closest_on_triangle",
     "ellipsoid_ellipsoid",
     "gjk",
+    "gjk_done",
+    "gjk_iterate",
+    "gjk_result",
+    "gjk_start",
     "hull_vertices",
     "point_ellipsoid",
     "segment_ellipsoid",
@@ -339,15 +343,34 @@ def gjk(support_a, support_b, data, d0, iters: int, rel_tol: float = 1e-5):
       A's witness point less B's).
     """
 
+    return gjk_result(gjk_iterate(support_a, support_b, gjk_start(support_a, support_b, data, d0), iters, rel_tol))
+
+
+def _support_difference(support_a, support_b):
     def sup_d(data, u):  # support of D = A - B along u, and B's local point
         sa = support_a(data, u)
         sb, local = support_b(data, tuple(-x for x in u))
         return _sub(sa, sb), local
 
-    v, b0 = sup_d(data, d0)
+    return sup_d
+
+
+def gjk_start(support_a, support_b, data, d0):
+    """GJK's state before its first iteration (see :func:`gjk`): a pytree of arrays, ``data`` its last entry."""
+    v, b0 = _support_difference(support_a, support_b)(data, d0)
     inside = _dot(v, v) < 1e-30
     one, zero = jnp.ones_like(v[0]), jnp.zeros_like(v[0])
-    state = ((v, v, v), (b0, b0, b0), (one, zero, zero), v, jnp.full_like(v[0], -jnp.inf), inside, inside, zero, data)
+    return ((v, v, v), (b0, b0, b0), (one, zero, zero), v, jnp.full_like(v[0], -jnp.inf), inside, inside, zero, data)
+
+
+def gjk_done(state):
+    """Where GJK has stopped changing (converged, or the shapes overlap): later iterations leave those lanes as they are."""
+    return state[6]
+
+
+def gjk_iterate(support_a, support_b, state, iters: int, rel_tol: float = 1e-5):
+    """``iters`` more GJK iterations from ``state`` (:func:`gjk_start`, or an earlier call's result)."""
+    sup_d = _support_difference(support_a, support_b)
 
     def step(_, state):
         (W1, W2, W3), (B1, B2, B3), lam, v, best_lb, inside, done, gap, data = state
@@ -392,7 +415,12 @@ def gjk(support_a, support_b, data, d0, iters: int, rel_tol: float = 1e-5):
         return W, B, upd(best_lam, lam), upd(best_p, v), best_lb, inside, stop | enclosed, gap, data
 
     # a loop (not unrolled): XLA compiles the body once
-    _, (B1, B2, B3), lam, v, best_lb, inside, _, gap, _ = jax.lax.fori_loop(0, iters, step, state)
+    return jax.lax.fori_loop(0, iters, step, state)
+
+
+def gjk_result(state):
+    """``(dist, gap, v, b_local)`` of a GJK state (see :func:`gjk`)."""
+    _, (B1, B2, B3), lam, v, best_lb, inside, _, gap, _ = state
     b_local = tuple(lam[0] * B1[i] + lam[1] * B2[i] + lam[2] * B3[i] for i in range(3))
     vv = _dot(v, v)
     dist = jnp.sqrt(jnp.where(vv > 1e-30, vv, 1.0)) * (vv > 1e-30)

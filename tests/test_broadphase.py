@@ -12,7 +12,7 @@ import pytest
 from test_contacts import CONVEX_XML, _random_scene
 
 import ngik_jax as nj
-from ngik_jax import broadphase, convex
+from ngik_jax import broadphase, contacts, convex
 from ngik_jax.contacts import build_pair_table, pair_distances
 
 GJK_TOL = 1e-5
@@ -91,10 +91,10 @@ def test_within_the_range_the_distances_are_exact(convex_pairs, reach):
 
 
 def test_an_overflowing_buffer_is_computed_exactly(convex_pairs, monkeypatch):
-    """With a buffer far smaller than the survivors, the chunk loop computes every one of them."""
+    """With buffers far smaller than the survivors, the chunk loops compute every one of them."""
     table, exact, _, pos, rot = convex_pairs
     monkeypatch.setattr(broadphase, "CAPACITY", 1e-3)
-    monkeypatch.setattr(broadphase, "OVERFLOW", 1e-3)
+    monkeypatch.setattr(contacts, "GJK_SECOND_CAPACITY", 1e-3)  # and the second GJK stage's buffer
     # one posture at a time (the buffer of a posture's pairs), and the whole batch batch-last
     one = jax.jit(jax.vmap(lambda p, r: pair_distances(table, p, r, contact_range=0.5)))
     ref = np.asarray(exact(pos, rot))
