@@ -156,7 +156,7 @@ def forward(
     q, world = _check_call(robot, q, world, contacts, batch=False)
     npair = robot.npair
     want = contacts and npair > 0
-    if contact_range is not None and not getattr(robot, "broad_phase", True):
+    if contact_range is not None and not robot.broad_phase:
         contact_range = None
     rng = () if contact_range is None else (jnp.asarray(contact_range, jnp.float32),)
     st = _state(robot, contacts=want)
