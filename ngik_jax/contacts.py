@@ -618,21 +618,13 @@ def _gjk_supports(groups: list[dict], offsets: np.ndarray, cst, nb: int):
     return support_a, support_b
 
 
-def _gjk_run(groups: list[dict], Rrs, crs, lane, cst, nb: int):
-    """GJK on the groups' concatenated pairs (or lanes): ``((dist, gap, v, b_local), offsets)``.
-
-    ``lane`` is None (the pairs' host constants, shaped by ``cst``) or, per
-    group, ``(pa, pb)``: the constants that differ by pair, gathered per lane
-    by the broad phase (:func:`_lane_params`); they travel in GJK's loop
-    state, the shared ones (a mesh's table) stay host constants.
-    """
-    offsets = _offsets(crs)
+def _gjk_run(groups: list[dict], Rrs, crs, cst, nb: int):
+    """GJK on the groups' concatenated pairs, their host constants shaped by ``cst``: ``(dist, gap, v, b_local)``."""
     Rr = [[_cat([R[i][j] for R in Rrs]) for j in range(3)] for i in range(3)]
     cr = tuple(_cat([c[i] for c in crs]) for i in range(3))
-    lane = [({}, {}) for _ in groups] if lane is None else list(lane)
-    support_a, support_b = _gjk_supports(groups, offsets, cst, nb)
+    support_a, support_b = _gjk_supports(groups, _offsets(crs), cst, nb)
     iters = max(g["iters"] for g in groups)
-    return convex.gjk(support_a, support_b, (Rr, cr, lane), tuple(-x for x in cr), iters), offsets
+    return convex.gjk(support_a, support_b, (Rr, cr, [({}, {}) for _ in groups]), tuple(-x for x in cr), iters)
 
 
 GJK_FIRST_ITERATIONS = 8
@@ -792,11 +784,11 @@ def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int, contact_range=
 
     @jax.custom_jvp
     def dist_fn(Rrs, crs):
-        return _gjk_run(groups, Rrs, crs, None, cst, nb)[0][0]
+        return _gjk_run(groups, Rrs, crs, cst, nb)[0]
 
     @dist_fn.defjvp
     def _dist_jvp(primals, tangents):
-        (dist, _, v, bl), _ = _gjk_run(groups, *primals, None, cst, nb)
+        dist, _, v, bl = _gjk_run(groups, *primals, cst, nb)
         dRrs, dcrs = tangents
         cat = lambda parts: parts[0] if len(parts) == 1 else jnp.concatenate(parts)
         dRr = [[cat([R[i][j] for R in dRrs]) for j in range(3)] for i in range(3)]
