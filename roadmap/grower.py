@@ -64,6 +64,7 @@ from .graph import Roadmap
 from .io import (
     check_counter,
     check_json_record,
+    check_path,
     load_checkpoint,
     output_lock,
     roadmap_from_state,
@@ -522,8 +523,8 @@ class Grower:
                 f"progress must be True, False or a function of a round's statistics, got {progress!r}"
             )
         checks.check_bool(resume, "resume")
-        if checkpoint is not None and not isinstance(checkpoint, str | os.PathLike):
-            raise InvalidParameterError(f"checkpoint must be a path or None, got {type(checkpoint).__name__}")
+        if checkpoint is not None:
+            checkpoint = check_path(checkpoint, "grow", "checkpoint")
         if roadmap is not None and not isinstance(roadmap, Roadmap):
             raise InvalidParameterError(f"roadmap must be a roadmap.Roadmap or None, got {type(roadmap).__name__}")
         spec = self.spec

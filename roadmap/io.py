@@ -68,6 +68,7 @@ __all__ = [
     "CHECKPOINT_VERSION",
     "check_counter",
     "check_json_record",
+    "check_path",
     "load",
     "load_checkpoint",
     "output_lock",
@@ -148,11 +149,13 @@ def save(roadmap: Roadmap, path: str | os.PathLike[str]) -> Path:
       The :class:`~pathlib.Path` of the written file (``Path(path)``).
 
     Raises:
-      InvalidParameterError: metadata not JSON-able, or content that breaks
-        the format's rules (e.g. a map description changed in place).
+      InvalidParameterError: ``path`` is no file name (see :func:`check_path`),
+        metadata not JSON-able, or content that breaks the format's rules
+        (e.g. a map description changed in place).
       RoadmapFileError: the file cannot be written, or another process is
         writing it (the message names that process).
     """
+    path = check_path(path, "roadmap.io.save")
     return _write_state(path, ROADMAP_MAGIC, SCHEMA_VERSION, roadmap_to_state(roadmap))
 
 
@@ -176,20 +179,22 @@ def load(
       The roadmap (older schema versions are migrated).
 
     Raises:
+      InvalidParameterError: ``path`` is no file name (see :func:`check_path`).
       RoadmapFileError: unreadable, truncated, corrupt or foreign file, a
         schema version with no migration, or content that breaks a rule of
         the format (``docs/roadmap_format.md``); the message names the file
         and the check or field that failed.
       ModelMismatchError: the roadmap is for another model.
     """
+    path = check_path(path, "roadmap.io.load")
     version, state = _read_state(path, ROADMAP_MAGIC, _check_roadmap_version)
-    rm = _roadmap_from_state(state, f"roadmap file {os.fspath(path)!r}", version)
+    rm = _roadmap_from_state(state, f"roadmap file {path!r}", version)
     check_model(
         rm.meta,
         model_name=model_name,
         model_hash=model_hash,
         motor_names=None if motor_names is None else tuple(motor_names),
-        context=f"roadmap file {os.fspath(path)!r}",
+        context=f"roadmap file {path!r}",
     )
     return rm
 
@@ -210,10 +215,13 @@ def save_checkpoint(path: str | os.PathLike[str], state: Mapping[str, Any]) -> P
       The :class:`~pathlib.Path` of the written file (``Path(path)``).
 
     Raises:
-      InvalidParameterError: non-str key, object array, non-JSON-able value.
+      InvalidParameterError: ``path`` is no file name (see :func:`check_path`),
+        non-str key, object array, non-JSON-able value (or one nested more
+        than :data:`~roadmap.validate.MAX_JSON_DEPTH` levels deep).
       RoadmapFileError: the file cannot be written, or another process is
         writing it.
     """
+    path = check_path(path, "roadmap.io.save_checkpoint")
     return _write_state(path, CHECKPOINT_MAGIC, CHECKPOINT_VERSION, state)
 
 
@@ -233,6 +241,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
       scalars, the rest as read back from JSON (tuples become lists).
 
     Raises:
+      InvalidParameterError: ``path`` is no file name (see :func:`check_path`).
       RoadmapFileError: unreadable, truncated, corrupt, foreign file or
         another checkpoint format version.
     """
@@ -244,7 +253,39 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
                 f"version of ngik-jax reads version {CHECKPOINT_VERSION}"
             )
 
+    path = check_path(path, "roadmap.io.load_checkpoint")
     return _read_state(path, CHECKPOINT_MAGIC, check)[1]
+
+
+def check_path(path: Any, func: str, name: str = "path") -> str:
+    """``path`` as a ``str`` file name, or an :class:`InvalidParameterError` naming ``func``'s argument.
+
+    A file name is a ``str`` or an ``os.PathLike`` giving one (bytes are
+    refused: messages and side files need text), without a NUL byte (which
+    no operating system accepts in a name).
+
+    Args:
+      path: the argument.
+      func: the function it was given to, for the message (e.g. ``"roadmap.io.load"``).
+      name: the argument's name, for the message.
+
+    Returns:
+      ``os.fspath(path)``.
+
+    Raises:
+      InvalidParameterError: None, a number, bytes, another object, or a NUL byte.
+    """
+    text = None
+    if isinstance(path, str | os.PathLike):
+        with contextlib.suppress(TypeError):
+            text = os.fspath(path)
+    if not isinstance(text, str):
+        raise InvalidParameterError(
+            f"{func}: {name} must be a file name (a str or os.PathLike), got {_short(path)} ({type(path).__name__})"
+        )
+    if "\0" in text:
+        raise InvalidParameterError(f"{func}: {name} {text!r} holds a NUL byte: no file can have that name")
+    return text
 
 
 # --------------------------------------------------------------------------- #
@@ -887,12 +928,14 @@ def output_lock(path: str | os.PathLike[str] | None, *, what: str = "output file
       The lock file's path (None for ``path=None``).
 
     Raises:
+      InvalidParameterError: ``path`` is neither None nor a file name.
       RoadmapFileError: another process holds the lock (the message names
         its pid, host and command), or the lock file cannot be created.
     """
     if path is None:
         yield None
         return
+    path = check_path(path, "roadmap.io.output_lock")
     key = _acquire(path, what)
     try:
         yield key

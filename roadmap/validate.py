@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MAX_COUNT",
+    "MAX_JSON_DEPTH",
     "MAX_TASK_DIM",
     "POSTURE_BOUND",
     "TASK_BOUND",
@@ -66,6 +67,34 @@ coordinates at most); files announcing more are refused before anything is
 allocated."""
 
 
+MAX_JSON_DEPTH = 100
+"""Deepest nesting of lists and dicts in a JSON value written to a file
+(metadata, checkpoint entries): far beyond any record the library writes,
+and far from the recursion limits of Python's JSON encoder and decoder, so
+what is written always reads back."""
+
+
+def _json_depth_exceeds(value: Any, limit: int) -> bool:
+    """``value`` nests lists, tuples and dicts more than ``limit`` levels deep (walked without recursion;
+    each container once, so a cycle ends the walk: ``json.dumps`` names it)."""
+    stack, seen = [(value, 1)], set()
+    while stack:
+        v, depth = stack.pop()
+        if id(v) in seen:
+            continue
+        seen.add(id(v))
+        if isinstance(v, dict):
+            children = v.values()
+        elif isinstance(v, list | tuple):
+            children = v
+        else:
+            continue
+        if depth > limit:
+            return True
+        stack.extend((c, depth + 1) for c in children if isinstance(c, dict | list | tuple))
+    return False
+
+
 def json_normalize(value: Any, what: str) -> Any:
     """Return ``value`` as it reads back from JSON (tuples become lists...).
 
@@ -78,10 +107,18 @@ def json_normalize(value: Any, what: str) -> Any:
       ``json.loads(json.dumps(value))``.
 
     Raises:
-      InvalidParameterError: the value is not JSON-able or holds NaN/inf.
+      InvalidParameterError: the value is not JSON-able, holds NaN/inf, or
+        nests lists and dicts more than :data:`MAX_JSON_DEPTH` levels deep.
     """
+    if _json_depth_exceeds(value, MAX_JSON_DEPTH):
+        raise InvalidParameterError(
+            f"{what} nests lists or dicts more than {MAX_JSON_DEPTH} levels deep (MAX_JSON_DEPTH): "
+            "not a record a file should hold"
+        )
     try:
         return json.loads(json.dumps(value, allow_nan=False))
+    except RecursionError:  # a self-referencing container, or a stack already deep
+        raise InvalidParameterError(f"{what} is nested too deeply to be written as JSON") from None
     except (TypeError, ValueError) as e:
         raise InvalidParameterError(
             f"{what} must be JSON-serialisable (str, int, finite float, bool, None, lists, str-keyed dicts): {e}"

@@ -289,6 +289,47 @@ def test_names_and_folders_open_refuses_are_library_errors(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_what_is_no_file_name_is_refused_naming_the_argument(tmp_path):
+    """None, numbers, bytes and NUL bytes reached os.fspath, the lock table or open() (TypeError, KeyError,
+    ValueError); now each is the library's error naming the function and its argument, before any file."""
+    rm, nul = small_roadmap(), str(tmp_path / "a\0b.trm")
+    cases = [
+        (lambda: load(None), r"roadmap.io.load: path must be a file name \(a str or os.PathLike\), got None"),
+        (lambda: load(3), r"roadmap.io.load: path must be a file name .*got 3 \(int\)"),
+        (lambda: load(b"m.trm"), r"roadmap.io.load: path must be .*\(bytes\)"),
+        (lambda: load(nul), r"roadmap.io.load: path '.*a\\x00b.trm' holds a NUL byte"),
+        (lambda: save(rm, None), r"roadmap.io.save: path must be a file name"),
+        (lambda: save(rm, nul), r"roadmap.io.save: path .* holds a NUL byte"),
+        (lambda: load_checkpoint(None), r"roadmap.io.load_checkpoint: path must be"),
+        (lambda: save_checkpoint(None, {}), r"roadmap.io.save_checkpoint: path must be"),
+        (lambda: save_checkpoint(nul, {}), r"roadmap.io.save_checkpoint: path .* holds a NUL byte"),
+        (lambda: rio.output_lock(4.5).__enter__(), r"roadmap.io.output_lock: path must be"),
+    ]
+    for fn, pattern in cases:
+        with pytest.raises(nj.InvalidParameterError, match=pattern):
+            fn()
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_checkpoint_entry_nested_too_deeply_is_refused_naming_it(tmp_path):
+    """10 000 nested lists were a RecursionError from the JSON encoder; 100 levels still write and read back."""
+    deep = []
+    for _ in range(10_000):
+        deep = [deep]
+    with pytest.raises(nj.InvalidParameterError, match=r"state\['extra'\] nests lists or dicts more than 100 levels"):
+        save_checkpoint(tmp_path / "c.ckpt", {"extra": deep})
+    cycle: list = []
+    cycle.append(cycle)
+    with pytest.raises(nj.InvalidParameterError, match=r"state\['loop'\] must be JSON-serialisable.*[Cc]ircular"):
+        save_checkpoint(tmp_path / "c.ckpt", {"loop": cycle})
+    assert os.listdir(tmp_path) == []
+    fits: list = []
+    for _ in range(99):
+        fits = [fits]
+    save_checkpoint(tmp_path / "c.ckpt", {"extra": fits})
+    assert load_checkpoint(tmp_path / "c.ckpt")["extra"] == fits
+
+
 # ------------------------------------------------------------------ memory
 def test_densify_refuses_a_path_that_would_not_fit_with_the_estimate():
     # what tests/test_fuzz.py::test_planner_queries once found: 8.2e9 steps, 61 GiB, OOM-killed
