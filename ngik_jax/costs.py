@@ -33,7 +33,6 @@ practice terms are composed with :func:`compose` and evaluated by a
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
@@ -129,9 +128,13 @@ class CostValue(NamedTuple):
 
 
 def _finite_as(a: Any, dtype: Any) -> bool:
-    """``a`` is numeric and stays finite once cast to ``dtype`` (float32 overflows at 3.4e38)."""
+    """``a`` is numeric (not strings: ``"10"`` is no number) and stays finite once cast to ``dtype``
+    (float32 overflows at 3.4e38)."""
     try:
-        x = np.asarray(a, dtype=np.float64)
+        raw = np.asarray(a)
+        if raw.dtype.kind not in "biuf":  # str, bytes, objects, complex
+            return False
+        x = raw.astype(np.float64)
     except (TypeError, ValueError):
         return False
     if not np.all(np.isfinite(x)):
@@ -142,15 +145,12 @@ def _finite_as(a: Any, dtype: Any) -> bool:
 
 
 def _weight(value: Any, name: str) -> float:
-    try:
-        w = float(value)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"weight of term {name!r} must be a number, got {value!r}") from None
-    if math.isnan(w):
-        raise InvalidParameterError(f"weight of term {name!r} is NaN")
-    if w < 0 or math.isinf(w) or w > fr.F32_MAX:
-        raise InvalidParameterError(f"weight of term {name!r} must be finite (float32) and >= 0, got {w}")
-    return w
+    """A term's weight as a float: a real number (not a bool, not a string), finite in float32, >= 0.
+
+    The one check of every weight (the constructors' ``weight=``, ``compose(weights=...)``,
+    :meth:`Cost.with_weights`, hence ``Solver.solve(weights=...)``): :func:`~ngik_jax.checks.check_float`.
+    """
+    return checks.check_float(value, f"weight of term {name!r}", minimum=0.0, float32=True)
 
 
 def term(

@@ -106,11 +106,12 @@ def unknown_name(kind: str, name: str, valid: Iterable[str]) -> UnknownNameError
     return UnknownNameError(f"unknown {kind} {name!r}; {hint}")
 
 
-def as_float64(value: object, what: str):
+def as_float64(value: object, what: str, *, bools: bool = True):
     """``value`` as a float64 NumPy array, or an :class:`InvalidParameterError` naming ``what``.
 
     Only the conversion is checked (strings, ``None``, complex numbers, ragged
-    lists and objects are refused); shapes and finiteness are the caller's.
+    lists and objects are refused; booleans too with ``bools=False``: a bool
+    or an array of bools is no number); shapes and finiteness are the caller's.
     """
     import warnings
 
@@ -127,6 +128,8 @@ def as_float64(value: object, what: str):
         # np.iscomplexobj converts too: a ragged list raises there (NumPy's own ValueError)
         if np.iscomplexobj(value):
             raise refuse()
+        if not bools and np.asarray(value).dtype == np.bool_:
+            raise refuse(" (numbers, not booleans)")
         with warnings.catch_warnings():
             warnings.simplefilter("error", np.exceptions.ComplexWarning)
             return np.asarray(value, dtype=np.float64)

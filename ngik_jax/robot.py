@@ -362,9 +362,9 @@ class Robot:
 
         Raises:
           ShapeError: the last axis is not ``n_motors``.
-          InvalidParameterError: NaN or infinite entries.
+          InvalidParameterError: not numbers (strings, booleans...), NaN or infinite entries.
         """
-        arr = as_float64(q, f"posture for {self.name!r}")
+        arr = as_float64(q, f"posture for {self.name!r}", bools=False)
         if arr.ndim == 0 or arr.shape[-1] != self.n_motors or (not batch and arr.ndim != 1):
             want = f"(..., {self.n_motors})" if batch else f"({self.n_motors},)"
             raise ShapeError(

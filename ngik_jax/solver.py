@@ -732,6 +732,8 @@ class Solver:
                             f"{name}.{field}[{term!r}] holds NaN, infinite or non-numeric "
                             f"values (or values beyond {np.asarray(b).dtype})"
                         )
+                    if field == "weights" and np.asarray(a).dtype.kind == "b":
+                        raise InvalidParameterError(f"{name}.weights[{term!r}] must be numbers, not booleans")
                     if field == "weights" and np.any(np.asarray(a) < 0):
                         raise InvalidParameterError(f"{name}.weights[{term!r}] must be >= 0")
         return problem

@@ -1084,3 +1084,39 @@ def test_what_issue_16_found_is_refused_by_name(toy, cost, fk, stubbed, spec):
     for fn, kind, pattern in cases:
         with pytest.raises(kind, match=pattern):
             fn()
+
+
+def test_strings_and_booleans_are_no_numbers(toy, cost, stubbed):
+    """Issue 26: strings and booleans where a number goes were taken as 1.0, 3.0..."""
+    good = stubbed.stack([stubbed.problem()] * 2)
+    weight = r"weight of term '{}' must be a number, got {}"
+    cases = [
+        (lambda: costs.position(toy, "tip", (0, 0, 0), weight="1.0"), weight.format("position", "'1.0'")),
+        (lambda: costs.position(toy, "tip", (0, 0, 0), weight=True), weight.format("position", "True")),
+        (lambda: costs.home_posture(toy, weight=np.True_), weight.format("home_posture", "")),
+        (lambda: cost.with_weights(pos="3"), weight.format("pos", "'3'")),
+        (lambda: nj.compose(a=costs.home_posture(toy), weights={"a": "2"}), weight.format("a", "'2'")),
+        (lambda: stubbed.solve(np.zeros(3), weights={"pos": "10"}), weight.format("pos", "'10'")),
+        (
+            lambda: stubbed.solve_batch(
+                np.zeros((2, 3)), problems=good._replace(weights={**good.weights, "pos": ["1", "2"]})
+            ),
+            r"problems.weights\['pos'\] holds NaN, infinite or non-numeric",
+        ),
+        (
+            lambda: stubbed.solve_batch(
+                np.zeros((2, 3)), problems=good._replace(weights={**good.weights, "pos": np.ones(2, bool)})
+            ),
+            r"problems.weights\['pos'\] must be numbers, not booleans",
+        ),
+        (
+            lambda: toy.check_posture([True, False, True]),
+            r"posture for 'toy_arm' must be numeric \(numbers, not booleans\)",
+        ),
+        (lambda: nj.forward(toy, np.ones(3, bool)), "not booleans"),
+    ]
+    for fn, pattern in cases:
+        with pytest.raises(nj.InvalidParameterError, match=pattern):
+            fn()
+    assert toy.check_posture([1, 0, 1]).tolist() == [1.0, 0.0, 1.0]  # integers are numbers
+    assert float(cost.with_weights(pos=np.float32(3))["pos"]) == 3.0
