@@ -475,6 +475,37 @@ def _compile(source: Any) -> tuple[mujoco.MjModel, str]:
     raise ModelError(f"a model is a path, an XML string or a mujoco.MjModel, got {type(source).__name__}")
 
 
+def _check_joint_ranges(m: mujoco.MjModel, source: str) -> None:
+    """Refuse a hinge or slide joint whose declared range is inverted or empty.
+
+    MuJoCo compiles an MJCF ``range="2 -2"`` (``limited`` left to "auto") or a
+    URDF ``lower="1" upper="-1"`` as an *unlimited* joint but keeps the range
+    as declared in ``jnt_range``: read there, before MuJoCo's interpretation,
+    such a range would otherwise become [-pi, pi] without a word. A range of
+    ``0 0`` is MuJoCo's "no range" and passes.
+
+    Args:
+      m: the compiled model.
+      source: the model file's stem (``"model"`` for a string or an MjModel), for the message.
+
+    Raises:
+      ModelError: naming the joint, its range and the fix.
+    """
+    for j in range(m.njnt):
+        if int(m.jnt_type[j]) not in (_HINGE, _SLIDE):
+            continue
+        lo, hi = (float(v) for v in m.jnt_range[j])
+        if lo < hi or lo == hi == 0.0:
+            continue
+        what = "inverted (lower > upper)" if lo > hi else "empty (lower == upper)"
+        of = "" if source == "model" else f" of model {source!r}"
+        raise ModelError(
+            f"joint {_joint_name(m, j)!r}{of} has an {what} range [{lo:g}, {hi:g}]: MuJoCo would "
+            f'take it as unlimited and its limits would be lost; give lower < upper (MJCF range="lower upper", '
+            f"URDF <limit lower=... upper=...>)"
+        )
+
+
 def _joint_name(m: mujoco.MjModel, j: int) -> str:
     return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
 
@@ -899,6 +930,7 @@ def load_robot(
       [0.1, 0.0, 1.0, 0.7071, 0.0, 0.0, 0.7071, 0.3]
     """
     m, stem = _compile(source)
+    _check_joint_ranges(m, stem)
     if name is not None and not isinstance(name, str):
         raise InvalidParameterError(f"name must be a str or None, got {name!r}")
     held = _held_qpos(m, hold)

@@ -1120,3 +1120,28 @@ def test_strings_and_booleans_are_no_numbers(toy, cost, stubbed):
             fn()
     assert toy.check_posture([1, 0, 1]).tolist() == [1.0, 0.0, 1.0]  # integers are numbers
     assert float(cost.with_weights(pos=np.float32(3))["pos"]) == 3.0
+
+
+URDF_ONE_JOINT = """<robot name="one"><link name="base"/>
+<link name="arm"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>
+<visual><geometry><sphere radius="0.1"/></geometry></visual></link>
+<joint name="swing" type="{kind}"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+<limit lower="{lower}" upper="{upper}" effort="1" velocity="1"/></joint></robot>"""
+
+
+@pytest.mark.parametrize(
+    "source, message",
+    [
+        (TOY_XML.replace('range="-2.5 2.5"/>', 'range="2 -2"/>', 1), r"joint 'j1' has an inverted range \[2, -2\]"),
+        (TOY_XML.replace('range="-3 3"', 'range="1 1"'), r"joint 'j0' has an empty range \[1, 1\]"),
+        (URDF_ONE_JOINT.format(kind="revolute", lower=1, upper=-1), r"joint 'swing' has an inverted range \[1, -1\]"),
+        (URDF_ONE_JOINT.format(kind="prismatic", lower=0.5, upper=-0.5), r"joint 'swing' has an inverted range"),
+    ],
+    ids=["mjcf inverted", "mjcf empty", "urdf revolute", "urdf prismatic"],
+)
+def test_inverted_and_empty_joint_ranges_are_refused_naming_the_joint(source, message):
+    """MuJoCo compiles such a joint as unlimited (the robot had [-pi, pi], silently)."""
+    with pytest.raises(nj.ModelError, match=message):
+        nj.load_robot(source)
+    model = nj.load_robot(URDF_ONE_JOINT.format(kind="revolute", lower=-1, upper=1))  # the right way round
+    assert model.lower.tolist() == [-1.0] and model.upper.tolist() == [1.0]
