@@ -64,6 +64,7 @@ from .graph import Roadmap
 from .io import (
     check_counter,
     check_json_record,
+    check_nodes,
     check_path,
     load_checkpoint,
     output_lock,
@@ -642,7 +643,10 @@ class Grower:
             if self.spec.name not in rm.map_names:
                 raise RoadmapFileError(f"{where} holds no map {self.spec.name!r}")
             self._check_same_map(rm, where)
+            # what a map file loaded for this robot would refuse (load(..., lower=, upper=, in_box=)): the same checks
+            check_nodes(rm, lower=r.lower, upper=r.upper, in_box=[self.spec.name], where=where)
             stats, rnd, idle = _checkpoint_stats(st, where)
+            _check_counts(stats, rm, self.spec.name, where)
             stats.edges = stats.connect_s = 0
             return rm, rnd, idle, stats
         rm = self.new_roadmap() if roadmap is None else roadmap
@@ -703,6 +707,29 @@ def _checkpoint_stats(st: dict[str, Any], where: str) -> tuple[GrowStats, int, i
             f"({len(stats.history)} in the history), idle count {idle}"
         )
     return stats, rnd, idle
+
+
+def _check_counts(stats: GrowStats, rm: Roadmap, name: str, where: str) -> None:
+    """The checkpoint's statistics against its roadmap: each history row is one
+    round (``round`` 1, 2, ...), its ``nodes`` the map's count after that round
+    (the one before plus ``added``), and the last row's count the roadmap's."""
+    h, held = stats.history, len(rm.nodes_in_map(name))
+
+    def refuse(what: str) -> None:
+        raise RoadmapFileError(f"{where} is inconsistent: {what}")
+
+    for i, row in enumerate(h):
+        if row["round"] != i + 1:
+            refuse(f"statistics.history[{i}] is of round {row['round']}, not {i + 1}")
+        if not i and row["nodes"] < row["added"]:
+            refuse(f"statistics.history[0] added {row['added']} nodes but ends with {row['nodes']}")
+        if i and row["nodes"] != h[i - 1]["nodes"] + row["added"]:
+            refuse(
+                f"statistics.history[{i}] ends with {row['nodes']} nodes after adding {row['added']} "
+                f"to the {h[i - 1]['nodes']} of the round before"
+            )
+    if h and h[-1]["nodes"] != held:
+        refuse(f"its statistics end with {h[-1]['nodes']} nodes in map {name!r}, its roadmap holds {held}")
 
 
 class GrowInterrupted(KeyboardInterrupt):

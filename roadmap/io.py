@@ -54,8 +54,10 @@ from .validate import (
     MAX_COUNT,
     POSTURE_BOUND,
     TASK_BOUND,
+    as_float_array,
     check_map_description,
     check_model,
+    check_name,
     json_normalize,
 )
 
@@ -68,6 +70,7 @@ __all__ = [
     "CHECKPOINT_VERSION",
     "check_counter",
     "check_json_record",
+    "check_nodes",
     "check_path",
     "load",
     "load_checkpoint",
@@ -165,6 +168,9 @@ def load(
     model_hash: str | None = None,
     motor_names: Any = None,
     model_name: str | None = None,
+    lower: Any = None,
+    upper: Any = None,
+    in_box: bool | Any = False,
 ) -> Roadmap:
     """Read a roadmap written by :func:`save`.
 
@@ -174,6 +180,11 @@ def load(
         with; it must equal the one it was built for.
       motor_names: if given, the motors of that model, in order.
       model_name: name of that model, used in the mismatch message.
+      lower, upper: if given, that model's motor limits: every node's
+        posture must lie within them (see :func:`check_nodes`).
+      in_box: True, or names of maps: the nodes of those maps (True: every
+        map) must have their task vectors inside the map's box
+        (``task.lower``/``task.upper`` of its description, where it has one).
 
     Returns:
       The roadmap (older schema versions are migrated).
@@ -183,8 +194,11 @@ def load(
       RoadmapFileError: unreadable, truncated, corrupt or foreign file, a
         schema version with no migration, or content that breaks a rule of
         the format (``docs/roadmap_format.md``); the message names the file
-        and the check or field that failed.
+        and the check or field that failed; with ``lower``/``upper`` or
+        ``in_box``, a posture beyond the limits or a task vector outside its
+        map's box.
       ModelMismatchError: the roadmap is for another model.
+      UnknownNameError: ``in_box`` names no map of the roadmap.
     """
     path = check_path(path, "roadmap.io.load")
     version, state = _read_state(path, ROADMAP_MAGIC, _check_roadmap_version)
@@ -196,6 +210,7 @@ def load(
         motor_names=None if motor_names is None else tuple(motor_names),
         context=f"roadmap file {path!r}",
     )
+    check_nodes(rm, lower=lower, upper=upper, in_box=in_box, where=f"roadmap file {path!r}")
     return rm
 
 
@@ -286,6 +301,87 @@ def check_path(path: Any, func: str, name: str = "path") -> str:
     if "\0" in text:
         raise InvalidParameterError(f"{func}: {name} {text!r} holds a NUL byte: no file can have that name")
     return text
+
+
+def check_nodes(
+    roadmap: Roadmap,
+    *,
+    lower: Any = None,
+    upper: Any = None,
+    in_box: bool | Any = False,
+    where: str = "the roadmap",
+    error: type[Exception] = RoadmapFileError,
+) -> Roadmap:
+    """The rules a roadmap's nodes meet for the model and the maps they are used with.
+
+    :func:`load` applies them when given limits (``lower``/``upper``) or
+    ``in_box``; a resumed build (``grow(..., resume=True)``) applies them to
+    its checkpoint with the robot's limits and its map's box, so a checkpoint
+    cannot carry what a map file loaded for the same model would refuse.
+
+    Args:
+      roadmap: the roadmap (the format's own rules already hold: it was
+        loaded or built).
+      lower, upper: (n_motors,) the motor limits, or None: not checked.
+        Every posture coordinate must lie within them (exactly: the solver
+        rounds its float32 limits inwards, so its postures never leave them).
+      in_box: True (every map) or a collection of map names: each node of
+        those maps whose description has ``task.lower`` and ``task.upper``
+        must have its task vector inside that box (as the grower accepts
+        nodes); False: not checked.
+      where: what is checked, for the message (e.g. the file).
+      error: the exception to raise (:class:`~ngik_jax.RoadmapFileError` for a
+        file, :class:`~ngik_jax.InvalidParameterError` for an argument).
+
+    Returns:
+      ``roadmap``.
+
+    Raises:
+      error: naming ``where``, the node, the motor or map and the bound.
+      InvalidParameterError, ShapeError: limits of the wrong size or type.
+      UnknownNameError: ``in_box`` names no map of the roadmap.
+    """
+    if not isinstance(roadmap, Roadmap):
+        raise InvalidParameterError(f"expected a roadmap.Roadmap, got {type(roadmap).__name__}")
+    motors = roadmap.meta.motor_names
+    if (lower is None) != (upper is None):
+        raise InvalidParameterError("give both lower and upper motor limits, or neither")
+    if lower is not None:
+        lo = as_float_array(lower, (len(motors),), "lower (motor limits)")
+        hi = as_float_array(upper, (len(motors),), "upper (motor limits)")
+        P = roadmap.postures
+        bad = (P < lo) | (P > hi)
+        if bad.size and bad.any():
+            i, j = (int(k) for k in np.unravel_index(int(np.argmax(bad)), bad.shape))
+            raise error(
+                f"{where}: invalid roadmap content: postures[{i}, {j}] = {P[i, j]:.6g} (node {i}, motor "
+                f"{motors[j]!r}) must be within the motor limits [{lo[j]:.6g}, {hi[j]:.6g}]"
+            )
+    if in_box is True:
+        names = list(roadmap.map_names)
+    elif in_box is False or in_box is None:
+        names = []
+    elif isinstance(in_box, str):
+        names = [in_box]
+    else:
+        names = [check_name(n, "in_box map name") for n in in_box]
+    for name in names:
+        roadmap.task_dim(name)  # an unknown map: UnknownNameError listing the maps
+        task = roadmap.meta.maps[name].get("task")
+        if not isinstance(task, Mapping) or "lower" not in task or "upper" not in task:
+            continue
+        lo, hi = np.asarray(task["lower"], np.float64), np.asarray(task["upper"], np.float64)
+        T = roadmap.tasks[name]
+        bad = np.any((T < lo) | (T > hi), axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            node = int(roadmap.nodes_in_map(name)[k])
+            raise error(
+                f"{where}: invalid roadmap content: the task vector {_short(T[k].tolist())} of node {node} "
+                f"(map {name!r}) must be inside the map's box task.lower {_short(lo.tolist())} .. "
+                f"task.upper {_short(hi.tolist())}"
+            )
+    return roadmap
 
 
 # --------------------------------------------------------------------------- #

@@ -704,6 +704,42 @@ def checkpoint_with(checkpoint_file, tmp_path, key, value):
             },
             "task_dim must be an int",
         ),
+        # issue 26: what a map file loaded for the checkpoint's robot would refuse resumed and grew on
+        (
+            "roadmap.postures",
+            lambda a: np.full_like(a, 5.0),
+            r"postures\[0, 0\] = 5 \(node 0, motor 'j0'\) must be within the motor limits \[-3, 3\]",
+        ),
+        (
+            "roadmap.postures",
+            lambda a: np.where(np.arange(a.shape[1]) == 2, -2.5000001, a),
+            r"postures\[0, 2\] = -2.5 \(node 0, motor 'j2'\) must be within the motor limits \[-2.5, 2.5\]",
+        ),
+        (
+            "roadmap.tasks",
+            lambda a: a + 10.0,
+            r"the task vector .* of node 0 \(map 'reach'\) must be inside the map's box task.lower \[0.3, -0.3\]",
+        ),
+        (
+            "grower.stats",
+            lambda s: {**s, "history": [{**s["history"][0], "nodes": 0, "added": 5}]},
+            r"inconsistent: statistics.history\[0\] added 5 nodes but ends with 0",
+        ),
+        (
+            "grower.stats",
+            lambda s: {
+                **s,
+                "history": [
+                    {**s["history"][0], "nodes": s["history"][0]["nodes"] + 3, "added": s["history"][0]["added"] + 3}
+                ],
+            },
+            r"inconsistent: its statistics end with \d+ nodes in map 'reach', its roadmap holds \d+",
+        ),
+        (
+            "grower.stats",
+            lambda s: {**s, "history": [{**s["history"][0], "round": 7}]},
+            r"inconsistent: statistics.history\[0\] is of round 7, not 1",
+        ),
     ],
 )
 def test_crafted_checkpoint_fields_are_refused_before_anything_is_grown(
@@ -713,6 +749,43 @@ def test_crafted_checkpoint_fields_are_refused_before_anything_is_grown(
     with pytest.raises(nj.RoadmapFileError, match=message) as info:
         grower.grow(seed=0, checkpoint=p, resume=True)
     assert str(p) in str(info.value)
+
+
+def test_an_emptied_roadmap_under_statistics_that_count_its_nodes_is_refused(grower, checkpoint_file, tmp_path):
+    """Issue 26: a checkpoint whose roadmap has 0 nodes (every array emptied consistently: the map file rules
+    hold) while its statistics say it grew some resumed and saved an empty map."""
+    magic, version, entries = decode(checkpoint_file)
+    stats = next(e[2] for e in entries if e[0] == "grower.stats")
+    assert stats["history"][-1]["nodes"] > 0  # the round grew something
+    for e in entries:
+        if e[0].startswith("roadmap.") and e[1] == "array":
+            e[2] = e[2][:0]
+    p = tmp_path / "emptied.ckpt"
+    p.write_bytes(encode(magic, version, entries))
+    message = rf"inconsistent: its statistics end with {stats['history'][-1]['nodes']} nodes in map 'reach', its roadmap holds 0"
+    with pytest.raises(nj.RoadmapFileError, match=message) as info:
+        grower.grow(seed=0, checkpoint=p, resume=True)
+    assert str(p) in str(info.value)
+    assert rio.load_checkpoint(p)["grower.round"] == 1  # nothing was grown or saved
+
+
+def test_load_applies_the_robot_s_limits_and_the_map_s_box_when_asked(map_file, tmp_path, grower):
+    """The checks a resumed build applies are load's (roadmap.io.check_nodes): with the robot's limits and
+    the map's box, a map file with postures beyond the limits or task vectors outside the box is refused."""
+    toy = grower.spec.robot
+    p = tmp_path / "m.trm"
+    p.write_bytes(map_file)
+    rm = load(p, lower=np.full(3, -1.0), upper=np.full(3, 1.0))  # rich_roadmap's postures are uniform in [-1, 1]
+    with pytest.raises(nj.RoadmapFileError, match=r"m.trm.*postures\[\d+, \d+\] = .* must be within the motor limits"):
+        load(p, lower=np.full(3, -0.5), upper=np.full(3, 0.5))
+    # rich_roadmap's 'reach' nodes have y in [0.3, 0.8], its box [-0.3, 0.3]: loadable, but not "in the box"
+    with pytest.raises(nj.RoadmapFileError, match=r"node \d+ \(map 'reach'\) must be inside the map's box"):
+        load(p, in_box=True)
+    assert len(load(p, in_box=["angle"])) == len(rm)  # a map without a box: nothing to check
+    with pytest.raises(nj.UnknownNameError, match="nope"):
+        load(p, in_box="nope")
+    with pytest.raises(nj.ShapeError, match="lower"):
+        load(p, lower=toy.lower[:2], upper=toy.upper[:2])
 
 
 def test_a_checkpoint_with_newer_statistics_fields_still_resumes(grower, checkpoint_file, tmp_path):
