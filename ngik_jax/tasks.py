@@ -23,7 +23,7 @@ import numpy as np
 
 from ngik_jax import _frames as fr
 from ngik_jax import checks
-from ngik_jax.errors import InvalidParameterError
+from ngik_jax.errors import InvalidParameterError, ShapeError
 
 __all__ = ["TaskFn", "task", "position", "rotation", "distance", "angle", "motor", "concat"]
 
@@ -55,9 +55,33 @@ class TaskFn:
         Args:
           poses: the :class:`~ngik_jax.Poses` of ``q``; q: (n_motors,) the posture;
           world: the :class:`~ngik_jax.World`; params: default :attr:`params`.
+
+        Raises:
+          ShapeError: ``fn`` returned another number of coordinates than ``dim``
+            (checked on the shapes, so once per trace), naming the task.
         """
         out = self.fn(poses, q, world, self.params if params is None else params)
-        return jnp.reshape(jnp.asarray(out, jnp.float32), (self.dim,))
+        arr = None  # shapes are static: checked once, when traced
+        if out is not None and not isinstance(out, str | bytes | dict):
+            try:  # a list of scalars (or of tracers) stacks; a ragged list does not
+                arr = out if hasattr(out, "shape") and hasattr(out, "dtype") else jnp.asarray(out, jnp.float32)
+            except (TypeError, ValueError):
+                arr = None
+        size = None if arr is None else int(np.prod(np.shape(arr)))
+        if size != self.dim:
+            got = f"shape {tuple(np.shape(arr))}" if arr is not None else f"a {type(out).__name__}"
+            raise ShapeError(
+                f"task function {self._describe()} declares dimension {self.dim} but returned {got}; "
+                f"it must return a ({self.dim},) vector (or declare dim={size if size else '...'})"
+            )
+        return jnp.reshape(jnp.asarray(arr, jnp.float32), (self.dim,))
+
+    def _describe(self) -> str:
+        """The task named for messages: its kind, the function's name and its labels (``"custom 'f' (t0, t1)"``)."""
+        kind = self.spec.get("kind", "custom") if isinstance(self.spec, dict) else "custom"
+        fn = getattr(self.fn, "__qualname__", getattr(self.fn, "__name__", type(self.fn).__name__))
+        labels = ", ".join(self.labels[:4]) + (", ..." if len(self.labels) > 4 else "")
+        return f"{kind} {fn!r} ({labels})"
 
 
 def task(

@@ -1122,6 +1122,23 @@ def test_strings_and_booleans_are_no_numbers(toy, cost, stubbed):
     assert float(cost.with_weights(pos=np.float32(3))["pos"]) == 3.0
 
 
+def test_a_task_returning_another_dimension_than_it_declares_is_named():
+    """Issue 26: declared 3, returning 2 was a reshape TypeError from inside JAX."""
+
+    def two(poses, q, world, p):
+        return q[:2]
+
+    wrong = tasks.task(two, 3, labels=["a", "b", "c"])
+    message = r"task function custom '.*two' \(a, b, c\) declares dimension 3 but returned shape \(2,\)"
+    with pytest.raises(nj.ShapeError, match=message):
+        wrong(None, jnp.zeros(3), None)
+    with pytest.raises(nj.ShapeError, match=message):  # at trace time, inside jit and vmap
+        jax.jit(jax.vmap(lambda q: wrong(None, q, None)))(jnp.zeros((4, 3)))
+    with pytest.raises(nj.ShapeError, match=r"returned a dict"):
+        tasks.task(lambda *a: {"x": 1.0}, 1)(None, jnp.zeros(3), None)
+    assert tasks.task(two, 2)(None, jnp.arange(3.0), None).tolist() == [0.0, 1.0]
+
+
 URDF_ONE_JOINT = """<robot name="one"><link name="base"/>
 <link name="arm"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>
 <visual><geometry><sphere radius="0.1"/></geometry></visual></link>
