@@ -649,7 +649,12 @@ class Grower:
             _check_counts(stats, rm, self.spec.name, where)
             stats.edges = stats.connect_s = 0
             return rm, rnd, idle, stats
-        rm = self.new_roadmap() if roadmap is None else roadmap
+        if roadmap is None:
+            rm = self.new_roadmap()
+        else:
+            rm, r = roadmap, self.spec.robot
+            check_model(rm.meta, model_name=r.name, motor_names=r.motor_names, context="grow(roadmap=...)")
+            check_nodes(rm, lower=r.lower, upper=r.upper, where="grow(roadmap=...)", error=InvalidParameterError)
         self._register(rm)
         return rm, 0, 0, GrowStats()
 

@@ -788,6 +788,16 @@ def test_load_applies_the_robot_s_limits_and_the_map_s_box_when_asked(map_file, 
         load(p, lower=toy.lower[:2], upper=toy.upper[:2])
 
 
+def test_grow_into_another_robot_s_roadmap_names_the_motor_count(grower):
+    """Issue 26: it complained about the map description's rest instead."""
+    with pytest.raises(nj.ModelMismatchError, match="grow.*2 motors against 3"):
+        grower.grow(roadmap=Roadmap(("a", "b")))
+    beyond = grower.new_roadmap()
+    beyond.add_nodes(np.full((1, 3), 2.9), np.array([[0.5, 0.0]]), np.zeros(1), map="reach")
+    with pytest.raises(nj.InvalidParameterError, match=r"grow\(roadmap=...\).*motor 'j1'.*\[-2.5, 2.5\]"):
+        grower.grow(roadmap=beyond)
+
+
 def test_a_checkpoint_with_newer_statistics_fields_still_resumes(grower, checkpoint_file, tmp_path):
     p = checkpoint_with(
         checkpoint_file,
