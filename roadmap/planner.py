@@ -453,7 +453,7 @@ class Planner:
                     weight=weight,
                 )
             except nx.NetworkXNoPath:
-                raise self._no_path(s_id, g_id, world, q_blocked, stats) from None
+                raise self._no_path(s_id, g_id, world, q_blocked, stats, pts) from None
             edges = [_key(u, v) for u, v in zip(path[:-1], path[1:])]
             todo = [e for e in edges if e not in (q_free if e[1] >= n else world.free)]
             stats.cache_hits += len(edges) - len(todo)
@@ -493,6 +493,7 @@ class Planner:
         world: _World,
         q_blocked: set[tuple[int, int]],
         stats: PlanStats,
+        pts: np.ndarray,
     ) -> PlanningError:
         goal = f"node {g_id}" if g_id < len(self.roadmap) else "the goal posture"
         if not nx.has_path(self._graph, s_id, g_id):
@@ -506,7 +507,29 @@ class Planner:
             f"blocked ({len(world.blocked)} roadmap edges known blocked in this "
             f"world, {len(q_blocked)} start/goal edges blocked; "
             f"{stats.edges_checked} edges checked in {stats.astar_calls} searches)"
+            + self._beyond_limits(pts, s_id, g_id)
         )
+
+    def _beyond_limits(self, pts: np.ndarray, s_id: int, g_id: int) -> str:
+        """A hint for a failed query: the start or goal posture beyond the motor limits of the
+        edge checker's robot (when it has one), which no collision-free segment can reach."""
+        robot = getattr(self.edge_checker, "robot", None)
+        lower, upper = getattr(robot, "lower", None), getattr(robot, "upper", None)
+        if lower is None or upper is None or np.shape(lower) != (self.roadmap.n_dof,):
+            return ""
+        motors = self.roadmap.meta.motor_names
+        for node, what in ((s_id, "the start posture"), (g_id, "the goal posture")):
+            if node < len(self.roadmap):  # a roadmap node: within the limits it was built in
+                continue
+            q = pts[node]
+            bad = (q < lower) | (q > upper)
+            if np.any(bad):
+                j = int(np.argmax(bad))
+                return (
+                    f"; {what} is outside the robot's motor limits: motor {motors[j]!r} = {q[j]:.6g}, "
+                    f"beyond [{lower[j]:.6g}, {upper[j]:.6g}]"
+                )
+        return ""
 
     def _make_plan(
         self,

@@ -433,6 +433,31 @@ def test_empty_and_unreachable_maps_are_planning_errors(planner):
         Planner(Roadmap(("a",)), free).plan([0.0], [1.0])
 
 
+def test_a_goal_posture_beyond_the_limits_is_named_when_every_path_is_blocked():
+    """Issue 26: it said "every path is blocked" only; the edge checker's robot gives the limits to name."""
+
+    class Checker:  # an edge checker whose robot has motor limits [-2, 2]; it blocks what touches the far goal
+        robot = type("Limits", (), {"lower": np.full(2, -2.0), "upper": np.full(2, 2.0)})()
+
+        def __call__(self, qa, qb, world_key):
+            return ~(np.any(np.abs(qa) > 2, axis=1) | np.any(np.abs(qb) > 2, axis=1))
+
+    rm = Roadmap(("j0", "j1"))
+    rm.add_map("m", task_dim=1)
+    rm.add_nodes([[0.0, 0.0], [0.5, 0.5], [1.0, 1.0], [0.5, 1.5]], np.zeros((4, 1)), np.zeros(4))
+    rm.connect_knn(3, free)
+    planner = Planner(rm, Checker(), k_connect=2)
+    with pytest.raises(
+        nj.PlanningError,
+        match=r"every path is blocked .*the goal posture is outside the robot's motor limits: "
+        r"motor 'j1' = 5, beyond \[-2, 2\]",
+    ):
+        planner.plan([0.0, 0.0], [0.5, 5.0])
+    with pytest.raises(nj.PlanningError, match=r"the start posture is outside .* motor 'j0' = -3"):
+        planner.plan([-3.0, 0.0], [0.5, 0.5])
+    assert planner.plan([0.0, 0.0], [0.5, 0.5]).path.shape[1] == 2
+
+
 @FUZZ
 @given(
     q=st.one_of(values, st.just([0.1, 0.2])),
