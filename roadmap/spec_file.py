@@ -37,14 +37,16 @@ the robot) that names the file and the key.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import inspect
 import tomllib
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ngik_jax.errors import HomeCollisionWarning, InvalidParameterError, ModelError, unknown_name
+from ngik_jax.errors import HomeCollisionWarning, InvalidParameterError, ModelError, NGIKError, unknown_name
 
 __all__ = ["SUFFIX", "cameras", "from_record", "is_spec_file", "load", "loads", "record"]
 
@@ -64,6 +66,20 @@ def is_spec_file(name: str) -> bool:
 
 def _fail(source: str, message: str) -> InvalidParameterError:
     return InvalidParameterError(f"map file {source}: {message}")
+
+
+@contextlib.contextmanager
+def _naming(source: str) -> Iterator[None]:
+    """The library's errors raised while the file's values are used (``load_robot``, the task and cost
+    constructors, ``MapSpec``) name the file: the same class, its message prefixed with it."""
+    prefix = f"map file {source}: "
+    try:
+        yield
+    except NGIKError as exc:
+        text = str(exc)
+        if f"map file {source}" in text:
+            raise
+        raise type(exc)(prefix + text) from None
 
 
 def _table(doc: dict, key: str, source: str, required: bool = True) -> dict:
@@ -112,6 +128,8 @@ def _motor_vector(value: Any, robot_names: tuple[str, ...], what: str, source: s
         for name, v in value.items():
             if name not in robot_names:
                 raise unknown_name("motor", name, robot_names)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise _fail(source, f"[robot] {what}.{name} must be a number, got {v!r}")
             out[robot_names.index(name)] = float(v)
         return out
     if isinstance(value, list):
@@ -179,9 +197,6 @@ def loads(text: str, *, base: str | Path = ".", source: str = "<string>", spacin
     Returns:
       The map spec; its ``scene`` is the model file's path.
     """
-    from ngik_jax import costs, tasks
-
-    from .spec import MapSpec
 
     try:
         doc = tomllib.loads(text)
@@ -198,6 +213,16 @@ def loads(text: str, *, base: str | Path = ".", source: str = "<string>", spacin
     for key in ("name", "lower", "upper", "spacing"):
         if key not in map_t and not (key == "spacing" and spacing is not None):
             raise _fail(source, f"[map] needs {key!r}")
+    with _naming(source):
+        return _build(map_t, robot_t, task_t, cost_t, base, source, spacing)
+
+
+def _build(map_t: dict, robot_t: dict, task_t: dict, cost_t: dict, base: str | Path, source: str, spacing):
+    """The spec from the file's tables (:func:`loads` has checked their keys)."""
+    from ngik_jax import costs, tasks
+
+    from .spec import MapSpec
+
     robot = _robot(robot_t, Path(base), source)
     task_args = dict(task_t)
     task = _call(tasks, task_args.pop("kind", None), task_args, robot, "task", source, _TASKS)

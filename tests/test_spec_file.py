@@ -122,6 +122,26 @@ def test_mistakes_are_one_clear_error(arm_dir, edit, match):
         spec_file.load(arm_dir / "bad.toml")
 
 
+@pytest.mark.parametrize(
+    "edit, error, match",
+    [
+        (lambda t: t.replace("weight = 2.0", 'weight = "2.0"'), nj.InvalidParameterError, "weight of term"),
+        (lambda t: t.replace("spacing = 0.12", 'spacing = "wide"'), nj.InvalidParameterError, "spacing"),
+        (lambda t: t.replace("upper = [0.4, 0.3]", "upper = [0.4]"), nj.ShapeError, "upper"),
+        (lambda t: t.replace("home = {pitch = 0.3}", 'home = {pitch = "up"}'), nj.InvalidParameterError, "home.pitch"),
+        (lambda t: t.replace("home = {pitch = 0.3}", "home = [9.0, 0.0]"), nj.InvalidParameterError, "home"),
+        (lambda t: t.replace("mask = [0, 0, 1]", 'mask = "z"'), nj.NGIKError, "mask"),
+    ],
+    ids=["weight", "spacing", "bounds", "home table", "home beyond", "mask"],
+)
+def test_value_errors_name_the_file(arm_dir, edit, error, match):
+    """Issue 26: a wrong value the constructors refuse (load_robot, the costs, MapSpec) did not name the file."""
+    (arm_dir / "bad.toml").write_text(edit(ARM_TOML))
+    with pytest.raises(error, match=match) as info:
+        spec_file.load(arm_dir / "bad.toml")
+    assert str(info.value).startswith("map file ") and "bad.toml" in str(info.value), info.value
+
+
 def test_the_documented_example_loads_a_registry_robot():
     """docs/examples/humanoid_cmu_reach.toml: dm_control's CMU humanoid, unedited."""
     pytest.importorskip("dm_control")
