@@ -93,13 +93,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (NGIKError, OSError) as exc:
         return _fail(str(exc))
     except KeyboardInterrupt as exc:
-        # a map build (GrowInterrupted) has saved its last completed round
-        sig = getattr(exc, "signal", "SIGINT")
-        saved = getattr(exc, "checkpoint", None)
-        where = f"; round {exc.stats.rounds} is saved in {saved}" if saved else ""
-        hint = " (continue with --resume)" if args.command == "build" else ""
-        print(f"\ntrm: interrupted by {sig}{where}{hint}", file=sys.stderr)
-        return 143 if sig == "SIGTERM" else 130
+        with _ignoring_interrupts():  # a second Ctrl-C while this is said: no traceback
+            # a map build (GrowInterrupted) has saved its last completed round
+            sig = getattr(exc, "signal", "SIGINT")
+            saved = getattr(exc, "checkpoint", None)
+            where = f"; round {exc.stats.rounds} is saved in {saved}" if saved else ""
+            hint = " (continue with --resume)" if args.command == "build" else ""
+            print(f"\ntrm: interrupted by {sig}{where}{hint}", file=sys.stderr)
+            return 143 if sig == "SIGTERM" else 130
+
+
+@contextlib.contextmanager
+def _ignoring_interrupts():
+    """SIGINT ignored for the block (main thread only; the previous handler is restored after)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _fail(message: str) -> int:

@@ -538,6 +538,7 @@ class Grower:
                 stats.edges = self.connect(rm)
                 stats.connect_s = time.perf_counter() - t0
             except KeyboardInterrupt as exc:
+                signals.stopping = True
                 if isinstance(exc, GrowInterrupted):
                     raise
                 stats.stop_reason = "interrupted"
@@ -777,6 +778,7 @@ class _Signals:
 
     def __init__(self) -> None:
         self.received = ""
+        self.stopping = False  # set once the build handles its interrupt: later signals are ignored
         self._deferring = False
         self._pending: str = ""
         self._old: dict[int, Any] = {}
@@ -799,6 +801,8 @@ class _Signals:
 
     def _handle(self, signum: int, frame: Any) -> None:
         name = signal.Signals(signum).name
+        if self.stopping:
+            return  # a second Ctrl-C while the first unwinds the build: it is stopping already
         self.received = self.received or name
         if self._deferring:
             self._pending = self._pending or name

@@ -333,3 +333,53 @@ def test_the_cli_reports_an_interrupted_build_in_one_line(grower, monkeypatch, c
     assert cli.main(["build", "reach"]) == rc
     err = capsys.readouterr().err.strip()
     assert err == f"trm: interrupted by {sig}; round 1 is saved in out/reach.ckpt (continue with --resume)"
+
+
+def test_a_second_ctrl_c_while_the_build_stops_is_ignored(grower, monkeypatch):
+    """Issue 26: a second Ctrl-C while the first unwound the build replaced GrowInterrupted (and its
+    roadmap and statistics) with a bare KeyboardInterrupt."""
+    rm, fired = grower.new_roadmap(), []
+
+    def first():
+        fired.append("first")
+        raise KeyboardInterrupt
+
+    failing_solve(grower, monkeypatch, 1, first)
+    nodes_in_map = rm.nodes_in_map
+
+    def second_ctrl_c_then(map):
+        if fired == ["first"]:  # the build is handling the first interrupt
+            fired.append("second")
+            os.kill(os.getpid(), signal.SIGINT)
+        return nodes_in_map(map)
+
+    monkeypatch.setattr(rm, "nodes_in_map", second_ctrl_c_then)
+    with pytest.raises(GrowInterrupted) as info:
+        grower.grow(seed=0, roadmap=rm)
+    assert fired == ["first", "second"] and info.value.stats.rounds == 1
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_second_ctrl_c_while_the_cli_reports_the_first_prints_no_traceback(grower, monkeypatch):
+    """Issue 26: a Ctrl-C arriving while trm said where the round is saved was a KeyboardInterrupt traceback."""
+    import io
+
+    from roadmap import cli
+
+    rm = grower.new_roadmap()
+    stats = grower.with_stops(max_rounds=1).grow(seed=0)[1]
+
+    def interrupted_build(args):
+        raise GrowInterrupted(rm, stats, "out/reach.ckpt", "SIGINT")
+
+    class Stderr(io.StringIO):
+        def write(self, text):
+            os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C, while the first is reported
+            return super().write(text)
+
+    err = Stderr()
+    monkeypatch.setattr(cli, "_cmd_build", interrupted_build)
+    monkeypatch.setattr(sys, "stderr", err)
+    assert cli.main(["build", "reach"]) == 130
+    assert "interrupted by SIGINT; round 1 is saved in out/reach.ckpt" in err.getvalue()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
