@@ -497,10 +497,10 @@ def _check_joint_ranges(m: mujoco.MjModel, source: str) -> None:
         lo, hi = (float(v) for v in m.jnt_range[j])
         if lo < hi or lo == hi == 0.0:
             continue
-        what = "inverted (lower > upper)" if lo > hi else "empty (lower == upper)"
+        what = "inverted range [{}, {}] (lower > upper)" if lo > hi else "empty range [{}, {}] (lower == upper)"
         of = "" if source == "model" else f" of model {source!r}"
         raise ModelError(
-            f"joint {_joint_name(m, j)!r}{of} has an {what} range [{lo:g}, {hi:g}]: MuJoCo would "
+            f"joint {_joint_name(m, j)!r}{of} has an {what.format(f'{lo:g}', f'{hi:g}')}: MuJoCo would "
             f'take it as unlimited and its limits would be lost; give lower < upper (MJCF range="lower upper", '
             f"URDF <limit lower=... upper=...>)"
         )

@@ -445,7 +445,7 @@ def test_a_goal_posture_beyond_the_limits_is_named_when_every_path_is_blocked():
     rm = Roadmap(("j0", "j1"))
     rm.add_map("m", task_dim=1)
     rm.add_nodes([[0.0, 0.0], [0.5, 0.5], [1.0, 1.0], [0.5, 1.5]], np.zeros((4, 1)), np.zeros(4))
-    rm.connect_knn(3, free)
+    rm.connect_knn(3, lambda qa, qb: np.ones(len(qa), bool))
     planner = Planner(rm, Checker(), k_connect=2)
     with pytest.raises(
         nj.PlanningError,
@@ -1124,7 +1124,7 @@ def test_strings_and_booleans_are_no_numbers(toy, cost, stubbed):
         (lambda: stubbed.solve(np.zeros(3), weights={"pos": "10"}), weight.format("pos", "'10'")),
         (
             lambda: stubbed.solve_batch(
-                np.zeros((2, 3)), problems=good._replace(weights={**good.weights, "pos": ["1", "2"]})
+                np.zeros((2, 3)), problems=good._replace(weights={**good.weights, "pos": np.array(["1", "2"])})
             ),
             r"problems.weights\['pos'\] holds NaN, infinite or non-numeric",
         ),
@@ -1187,3 +1187,19 @@ def test_inverted_and_empty_joint_ranges_are_refused_naming_the_joint(source, me
         nj.load_robot(source)
     model = nj.load_robot(URDF_ONE_JOINT.format(kind="revolute", lower=-1, upper=1))  # the right way round
     assert model.lower.tolist() == [-1.0] and model.upper.tolist() == [1.0]
+
+
+@FUZZ
+@given(lo=st.floats(-4, 4, allow_subnormal=False), hi=st.floats(-4, 4, allow_subnormal=False))
+def test_random_joint_ranges_load_as_declared_or_are_refused_by_name(lo, hi):
+    """Any declared range of j1: a robot with exactly that range, or (inverted, empty) a ModelError naming j1."""
+    r = ours(nj.load_robot, TOY_XML.replace('range="-2.5 2.5"/>', f'range="{lo!r} {hi!r}"/>', 1))
+    if lo < hi:
+        if built_ok(r):
+            assert (r.lower[1], r.upper[1]) == (lo, hi)
+        else:
+            assert "range" not in str(r), r  # refused for another reason (the home posture outside it)
+    elif lo == hi == 0.0:  # MuJoCo's "no range": an unlimited hinge
+        assert built_ok(r) and (r.lower[1], r.upper[1]) == (-np.pi, np.pi)
+    else:
+        assert isinstance(r, nj.ModelError) and "joint 'j1'" in str(r) and "range" in str(r), r

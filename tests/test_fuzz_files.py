@@ -615,6 +615,12 @@ def resume_or_refuse(grower, path):
         return None
     assert stats.rounds == 2 and len(stats.history) == 2
     assert rio.load_checkpoint(path)["grower.round"] == 2
+    # issue 26: what resumes holds nothing a map file loaded for the robot and its map would refuse
+    robot, spec = grower.spec.robot, grower.spec
+    assert np.all((rm.postures >= robot.lower) & (rm.postures <= robot.upper))
+    T = rm.tasks[spec.name]
+    assert np.all((T >= spec.lower) & (T <= spec.upper))
+    assert stats.history[-1]["nodes"] == len(T)
     return rm
 
 

@@ -369,12 +369,16 @@ def test_a_second_ctrl_c_while_the_cli_reports_the_first_prints_no_traceback(gro
     rm = grower.new_roadmap()
     stats = grower.with_stops(max_rounds=1).grow(seed=0)[1]
 
+    armed = []
+
     def interrupted_build(args):
+        armed.append(True)
         raise GrowInterrupted(rm, stats, "out/reach.ckpt", "SIGINT")
 
     class Stderr(io.StringIO):
         def write(self, text):
-            os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C, while the first is reported
+            if armed:
+                os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C, while the first is reported
             return super().write(text)
 
     err = Stderr()
