@@ -64,6 +64,8 @@ from .graph import Roadmap
 from .io import (
     check_counter,
     check_json_record,
+    check_nodes,
+    check_path,
     load_checkpoint,
     output_lock,
     roadmap_from_state,
@@ -522,8 +524,8 @@ class Grower:
                 f"progress must be True, False or a function of a round's statistics, got {progress!r}"
             )
         checks.check_bool(resume, "resume")
-        if checkpoint is not None and not isinstance(checkpoint, str | os.PathLike):
-            raise InvalidParameterError(f"checkpoint must be a path or None, got {type(checkpoint).__name__}")
+        if checkpoint is not None:
+            checkpoint = check_path(checkpoint, "grow", "checkpoint")
         if roadmap is not None and not isinstance(roadmap, Roadmap):
             raise InvalidParameterError(f"roadmap must be a roadmap.Roadmap or None, got {type(roadmap).__name__}")
         spec = self.spec
@@ -536,6 +538,7 @@ class Grower:
                 stats.edges = self.connect(rm)
                 stats.connect_s = time.perf_counter() - t0
             except KeyboardInterrupt as exc:
+                signals.stopping = True
                 if isinstance(exc, GrowInterrupted):
                     raise
                 stats.stop_reason = "interrupted"
@@ -641,10 +644,18 @@ class Grower:
             if self.spec.name not in rm.map_names:
                 raise RoadmapFileError(f"{where} holds no map {self.spec.name!r}")
             self._check_same_map(rm, where)
+            # what a map file loaded for this robot would refuse (load(..., lower=, upper=, in_box=)): the same checks
+            check_nodes(rm, lower=r.lower, upper=r.upper, in_box=[self.spec.name], where=where)
             stats, rnd, idle = _checkpoint_stats(st, where)
+            _check_counts(stats, rm, self.spec.name, where)
             stats.edges = stats.connect_s = 0
             return rm, rnd, idle, stats
-        rm = self.new_roadmap() if roadmap is None else roadmap
+        if roadmap is None:
+            rm = self.new_roadmap()
+        else:
+            rm, r = roadmap, self.spec.robot
+            check_model(rm.meta, model_name=r.name, motor_names=r.motor_names, context="grow(roadmap=...)")
+            check_nodes(rm, lower=r.lower, upper=r.upper, where="grow(roadmap=...)", error=InvalidParameterError)
         self._register(rm)
         return rm, 0, 0, GrowStats()
 
@@ -704,6 +715,29 @@ def _checkpoint_stats(st: dict[str, Any], where: str) -> tuple[GrowStats, int, i
     return stats, rnd, idle
 
 
+def _check_counts(stats: GrowStats, rm: Roadmap, name: str, where: str) -> None:
+    """The checkpoint's statistics against its roadmap: each history row is one
+    round (``round`` 1, 2, ...), its ``nodes`` the map's count after that round
+    (the one before plus ``added``), and the last row's count the roadmap's."""
+    h, held = stats.history, len(rm.nodes_in_map(name))
+
+    def refuse(what: str) -> None:
+        raise RoadmapFileError(f"{where} is inconsistent: {what}")
+
+    for i, row in enumerate(h):
+        if row["round"] != i + 1:
+            refuse(f"statistics.history[{i}] is of round {row['round']}, not {i + 1}")
+        if not i and row["nodes"] < row["added"]:
+            refuse(f"statistics.history[0] added {row['added']} nodes but ends with {row['nodes']}")
+        if i and row["nodes"] != h[i - 1]["nodes"] + row["added"]:
+            refuse(
+                f"statistics.history[{i}] ends with {row['nodes']} nodes after adding {row['added']} "
+                f"to the {h[i - 1]['nodes']} of the round before"
+            )
+    if h and h[-1]["nodes"] != held:
+        refuse(f"its statistics end with {h[-1]['nodes']} nodes in map {name!r}, its roadmap holds {held}")
+
+
 class GrowInterrupted(KeyboardInterrupt):
     """A build stopped by Ctrl-C (SIGINT) or SIGTERM; the completed rounds are kept.
 
@@ -744,6 +778,7 @@ class _Signals:
 
     def __init__(self) -> None:
         self.received = ""
+        self.stopping = False  # set once the build handles its interrupt: later signals are ignored
         self._deferring = False
         self._pending: str = ""
         self._old: dict[int, Any] = {}
@@ -766,6 +801,8 @@ class _Signals:
 
     def _handle(self, signum: int, frame: Any) -> None:
         name = signal.Signals(signum).name
+        if self.stopping:
+            return  # a second Ctrl-C while the first unwinds the build: it is stopping already
         self.received = self.received or name
         if self._deferring:
             self._pending = self._pending or name

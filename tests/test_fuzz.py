@@ -433,6 +433,31 @@ def test_empty_and_unreachable_maps_are_planning_errors(planner):
         Planner(Roadmap(("a",)), free).plan([0.0], [1.0])
 
 
+def test_a_goal_posture_beyond_the_limits_is_named_when_every_path_is_blocked():
+    """Issue 26: it said "every path is blocked" only; the edge checker's robot gives the limits to name."""
+
+    class Checker:  # an edge checker whose robot has motor limits [-2, 2]; it blocks what touches the far goal
+        robot = type("Limits", (), {"lower": np.full(2, -2.0), "upper": np.full(2, 2.0)})()
+
+        def __call__(self, qa, qb, world_key):
+            return ~(np.any(np.abs(qa) > 2, axis=1) | np.any(np.abs(qb) > 2, axis=1))
+
+    rm = Roadmap(("j0", "j1"))
+    rm.add_map("m", task_dim=1)
+    rm.add_nodes([[0.0, 0.0], [0.5, 0.5], [1.0, 1.0], [0.5, 1.5]], np.zeros((4, 1)), np.zeros(4))
+    rm.connect_knn(3, lambda qa, qb: np.ones(len(qa), bool))
+    planner = Planner(rm, Checker(), k_connect=2)
+    with pytest.raises(
+        nj.PlanningError,
+        match=r"every path is blocked .*the goal posture is outside the robot's motor limits: "
+        r"motor 'j1' = 5, beyond \[-2, 2\]",
+    ):
+        planner.plan([0.0, 0.0], [0.5, 5.0])
+    with pytest.raises(nj.PlanningError, match=r"the start posture is outside .* motor 'j0' = -3"):
+        planner.plan([-3.0, 0.0], [0.5, 0.5])
+    assert planner.plan([0.0, 0.0], [0.5, 0.5]).path.shape[1] == 2
+
+
 @FUZZ
 @given(
     q=st.one_of(values, st.just([0.1, 0.2])),
@@ -1084,3 +1109,97 @@ def test_what_issue_16_found_is_refused_by_name(toy, cost, fk, stubbed, spec):
     for fn, kind, pattern in cases:
         with pytest.raises(kind, match=pattern):
             fn()
+
+
+def test_strings_and_booleans_are_no_numbers(toy, cost, stubbed):
+    """Issue 26: strings and booleans where a number goes were taken as 1.0, 3.0..."""
+    good = stubbed.stack([stubbed.problem()] * 2)
+    weight = r"weight of term '{}' must be a number, got {}"
+    cases = [
+        (lambda: costs.position(toy, "tip", (0, 0, 0), weight="1.0"), weight.format("position", "'1.0'")),
+        (lambda: costs.position(toy, "tip", (0, 0, 0), weight=True), weight.format("position", "True")),
+        (lambda: costs.home_posture(toy, weight=np.True_), weight.format("home_posture", "")),
+        (lambda: cost.with_weights(pos="3"), weight.format("pos", "'3'")),
+        (lambda: nj.compose(a=costs.home_posture(toy), weights={"a": "2"}), weight.format("a", "'2'")),
+        (lambda: stubbed.solve(np.zeros(3), weights={"pos": "10"}), weight.format("pos", "'10'")),
+        (
+            lambda: stubbed.solve_batch(
+                np.zeros((2, 3)), problems=good._replace(weights={**good.weights, "pos": np.array(["1", "2"])})
+            ),
+            r"problems.weights\['pos'\] holds NaN, infinite or non-numeric",
+        ),
+        (
+            lambda: stubbed.solve_batch(
+                np.zeros((2, 3)), problems=good._replace(weights={**good.weights, "pos": np.ones(2, bool)})
+            ),
+            r"problems.weights\['pos'\] must be numbers, not booleans",
+        ),
+        (
+            lambda: toy.check_posture([True, False, True]),
+            r"posture for 'toy_arm' must be numeric \(numbers, not booleans\)",
+        ),
+        (lambda: nj.forward(toy, np.ones(3, bool)), "not booleans"),
+    ]
+    for fn, pattern in cases:
+        with pytest.raises(nj.InvalidParameterError, match=pattern):
+            fn()
+    assert toy.check_posture([1, 0, 1]).tolist() == [1.0, 0.0, 1.0]  # integers are numbers
+    assert float(cost.with_weights(pos=np.float32(3))["pos"]) == 3.0
+
+
+def test_a_task_returning_another_dimension_than_it_declares_is_named():
+    """Issue 26: declared 3, returning 2 was a reshape TypeError from inside JAX."""
+
+    def two(poses, q, world, p):
+        return q[:2]
+
+    wrong = tasks.task(two, 3, labels=["a", "b", "c"])
+    message = r"task function custom '.*two' \(a, b, c\) declares dimension 3 but returned shape \(2,\)"
+    with pytest.raises(nj.ShapeError, match=message):
+        wrong(None, jnp.zeros(3), None)
+    with pytest.raises(nj.ShapeError, match=message):  # at trace time, inside jit and vmap
+        jax.jit(jax.vmap(lambda q: wrong(None, q, None)))(jnp.zeros((4, 3)))
+    with pytest.raises(nj.ShapeError, match=r"returned a dict"):
+        tasks.task(lambda *a: {"x": 1.0}, 1)(None, jnp.zeros(3), None)
+    assert tasks.task(two, 2)(None, jnp.arange(3.0), None).tolist() == [0.0, 1.0]
+
+
+URDF_ONE_JOINT = """<robot name="one"><link name="base"/>
+<link name="arm"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>
+<visual><geometry><sphere radius="0.1"/></geometry></visual></link>
+<joint name="swing" type="{kind}"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+<limit lower="{lower}" upper="{upper}" effort="1" velocity="1"/></joint></robot>"""
+
+
+@pytest.mark.parametrize(
+    "source, message",
+    [
+        (TOY_XML.replace('range="-2.5 2.5"/>', 'range="2 -2"/>', 1), r"joint 'j1' has an inverted range \[2, -2\]"),
+        (TOY_XML.replace('range="-3 3"', 'range="1 1"'), r"joint 'j0' has an empty range \[1, 1\]"),
+        (URDF_ONE_JOINT.format(kind="revolute", lower=1, upper=-1), r"joint 'swing' has an inverted range \[1, -1\]"),
+        (URDF_ONE_JOINT.format(kind="prismatic", lower=0.5, upper=-0.5), r"joint 'swing' has an inverted range"),
+    ],
+    ids=["mjcf inverted", "mjcf empty", "urdf revolute", "urdf prismatic"],
+)
+def test_inverted_and_empty_joint_ranges_are_refused_naming_the_joint(source, message):
+    """MuJoCo compiles such a joint as unlimited (the robot had [-pi, pi], silently)."""
+    with pytest.raises(nj.ModelError, match=message):
+        nj.load_robot(source)
+    model = nj.load_robot(URDF_ONE_JOINT.format(kind="revolute", lower=-1, upper=1))  # the right way round
+    assert model.lower.tolist() == [-1.0] and model.upper.tolist() == [1.0]
+
+
+@FUZZ
+@given(lo=st.floats(-4, 4, allow_subnormal=False), hi=st.floats(-4, 4, allow_subnormal=False))
+def test_random_joint_ranges_load_as_declared_or_are_refused_by_name(lo, hi):
+    """Any declared range of j1: a robot with exactly that range, or (inverted, empty) a ModelError naming j1."""
+    r = ours(nj.load_robot, TOY_XML.replace('range="-2.5 2.5"/>', f'range="{lo!r} {hi!r}"/>', 1))
+    if lo < hi:
+        if built_ok(r):
+            assert (r.lower[1], r.upper[1]) == (lo, hi)
+        else:
+            assert "range" not in str(r), r  # refused for another reason (the home posture outside it)
+    elif lo == hi == 0.0:  # MuJoCo's "no range": an unlimited hinge
+        assert built_ok(r) and (r.lower[1], r.upper[1]) == (-np.pi, np.pi)
+    else:
+        assert isinstance(r, nj.ModelError) and "joint 'j1'" in str(r) and "range" in str(r), r
