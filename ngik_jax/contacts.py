@@ -219,25 +219,32 @@ def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict,
     return {}
 
 
-def _capsule_table(g: dict, ga: np.ndarray, gb: np.ndarray, hulls: dict) -> dict:
+def _capsule_table(g: dict, ga: np.ndarray, gb: np.ndarray, hulls: dict, fits: dict) -> dict:
     """The bounding capsules and boxes of a GJK kind's core shapes (:mod:`ngik_jax.broadphase`).
 
     Each capsule as a segment ``p0 + s d`` (s in [0, 1]) and a radius, A's and
     B's each in its own geom's frame: ``a0``, ``da``, ``b0``, ``db`` (n, 3),
     ``la``, ``lb`` (n,) the squared lengths, ``rad`` (n,) the two radii summed;
     each box as its centre ``ca``/``cb`` (n, 3), axes ``Ra``/``Rb`` (n, 3, 3)
-    and half sizes ``ha``/``hb`` (n, 3).
+    and half sizes ``ha``/``hb`` (n, 3). ``fits`` caches each geom's two
+    fits (a geom is in many pairs).
     """
     out = {k: [] for k in ("a0", "da", "b0", "db", "rad", "ca", "Ra", "ha", "cb", "Rb", "hb")}
     for i in range(len(ga)):
         rad = 0.0
         for side, geom in (("a", ga[i]), ("b", gb[i])):
             shape, hull = g[f"shape_{side}"], hulls.get(int(geom))
-            c, ax, half, r = broadphase.bounding_capsule(shape, g[f"p{side}"], i, hull)
+            if int(geom) not in fits:
+                p = g[f"p{side}"]
+                fits[int(geom)] = (
+                    broadphase.bounding_capsule(shape, p, i, hull),
+                    broadphase.bounding_box(shape, p, i, hull),
+                )
+            (c, ax, half, r), box = fits[int(geom)]
             out[f"{side}0"].append(c - half * ax)
             out[f"d{side}"].append(2.0 * half * ax)
             rad += r
-            for key, val in zip("cRh", broadphase.bounding_box(shape, g[f"p{side}"], i, hull)):
+            for key, val in zip("cRh", box):
                 out[f"{key}{side}"].append(val)
         out["rad"].append(rad)
     cap = {k: np.asarray(v, np.float32) for k, v in out.items()}
@@ -272,6 +279,7 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
     kinds = {}
     hulls: dict[int, np.ndarray] = {}
     cells: dict[tuple[int, int], list] = {}
+    fits: dict[int, tuple] = {}
     for k, rows in groups.items():
         if not rows:
             continue
@@ -301,7 +309,7 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
                     pb=_shape_params(m, gb, sb, hulls, cells),
                     iters=GJK_ITERATIONS["curved" if {sa, sb} & set(_CURVED) else "flat"],
                 )
-                kinds[k]["cap"] = _capsule_table(kinds[k], ga, gb, hulls)
+                kinds[k]["cap"] = _capsule_table(kinds[k], ga, gb, hulls, fits)
                 kinds[k]["real"] = np.arange(len(idx)) < len(groups[k])  # the rest pad to a whole number of lanes
     order = np.concatenate([g["idx"] for g in kinds.values()]) if kinds else np.zeros(0, np.int32)
     perm = np.zeros(len(geom1), np.int32)
