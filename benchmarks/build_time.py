@@ -25,6 +25,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 from roadmap import maps
 from roadmap.grower import Grower
@@ -193,6 +194,7 @@ def main(argv=None) -> dict:
 
     dev = jax.devices()[0]
     out = dict(
+        provenance=provenance(),
         device=str(dev.device_kind),
         platform=dev.platform,
         host=platform.node(),

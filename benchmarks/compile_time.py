@@ -26,11 +26,14 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _host import cpu_model, provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,6 +64,7 @@ print("RESULT " + json.dumps(dict(
     import_s=t_import - t0, setup_s=t_setup - t_import, first_solve_s=t_first - t_setup,
     second_solve_s=t_second - t_first, total_s=t_first - t0, cost=float(res.cost),
     n_evals=int(res.n_evals), platform=jax.devices()[0].platform, jax_version=jax.__version__,
+    device=f"{jax.devices()[0].platform}: {len(jax.devices())} x {jax.devices()[0].device_kind}",
     cache_dir=str(jax.config.jax_compilation_cache_dir), ngik_jax=nj.__file__)))
 """
 
@@ -122,14 +126,17 @@ def main(argv=None) -> dict:
                         flush=True,
                     )
 
-    def med(runs, kind, key):
-        vals = sorted(r[key] for r in runs[kind])
-        return vals[len(vals) // 2]
+    def med(runs, kind, key):  # of an even count, the mean of the middle two
+        return statistics.median(r[key] for r in runs[kind])
 
     keys = ("import_s", "setup_s", "first_solve_s", "second_solve_s", "total_s")
     summaries = {t: {k: {key: med(runs, k, key) for key in keys} for k in runs} for t, runs in all_runs.items()}
     plat = all_runs["this"]["cold"][0]["platform"]
     result = dict(
+        # the parent starts no JAX backend (it would hold the GPU the children time): their device
+        provenance=provenance(
+            device=f"{all_runs['this']['cold'][0].get('device', plat)}; host {cpu_model()}, {os.cpu_count()} cores"
+        ),
         scene=args.scene,
         max_evals=args.max_evals,
         repeats=args.repeats,

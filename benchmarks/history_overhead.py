@@ -22,6 +22,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 import ngik_jax as nj
 
@@ -68,6 +69,7 @@ def main() -> None:
     same = bool(np.array_equal(last[False].q, last[True].q) and np.array_equal(last[False].cost, last[True].cost))
     med = {flag: float(np.median(w)) for flag, w in walls.items()}
     out = dict(
+        provenance=provenance(),
         platform=jax.default_backend(),
         device=str(jax.devices()[0]),
         problems=P,

@@ -67,6 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's 
 
 import jax
 import jax.numpy as jnp
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 import ngik_jax as nj
 from ngik_jax.collection import TABLE3
@@ -548,6 +549,7 @@ def main(argv=None) -> dict:
     table = markdown(results, args)
     print("\n" + table)
     report = {
+        "provenance": provenance(),
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
         "gradient_evals": GRADIENT_EVALS,
         "machine": machine(),

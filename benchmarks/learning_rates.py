@@ -32,6 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import importlib  # noqa: E402
 
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
+
 import ngik_jax as nj  # noqa: E402
 from ngik_jax.collection import TABLE3  # noqa: E402
 
@@ -41,7 +43,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def run(args) -> dict:
-    out: dict = {"settings": vars(args) | {"out": str(args.out)}, "results": {}}
+    out: dict = {"provenance": provenance(), "settings": vars(args) | {"out": str(args.out)}, "results": {}}
     for posture in args.postures:
         robot, cost = TABLE3[posture]()
         d = robot.n_motors

@@ -29,6 +29,7 @@ from pathlib import Path
 import jax
 import networkx as nx
 import numpy as np
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 import ngik_jax as nj
 from roadmap.checker import EdgeChecker
@@ -137,6 +138,7 @@ def main(argv=None) -> dict:
     )
     dev = jax.devices()[0]
     out = dict(
+        provenance=provenance(),
         device=str(dev.device_kind),
         platform=dev.platform,
         host=platform.node(),

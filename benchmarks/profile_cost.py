@@ -31,6 +31,8 @@ import sys
 import time
 from pathlib import Path
 
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -130,6 +132,7 @@ def main(argv: list[str] | None = None) -> dict:
     table = "\n".join(lines)
     print("\n" + table)
     result = dict(
+        provenance=provenance(),
         device=f"{dev.platform}: {getattr(dev, 'device_kind', '')}",
         platform=dev.platform,
         batch=args.batch,

@@ -50,6 +50,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
+
 import ngik_jax as nj  # noqa: E402
 from benchmarks.throughput import full_cost  # noqa: E402
 from roadmap import maps  # noqa: E402
@@ -203,6 +205,7 @@ def main(argv=None) -> dict:
         r["efficiency"] = bld[0]["wall_s"] * bld[0]["devices"] / (r["devices"] * r["wall_s"])
     dev = jax.devices()[0]
     out = dict(
+        provenance=provenance(),
         device=f"{n_all} x {dev.device_kind}",
         platform=dev.platform,
         host=platform.node(),

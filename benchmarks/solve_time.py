@@ -25,6 +25,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 import ngik_jax as nj
 from ngik_jax.collection import TABLE3
@@ -135,6 +136,7 @@ def main(argv=None) -> dict:
     batch = reach_batches(args)
     dev = jax.devices()[0]
     out = dict(
+        provenance=provenance(),
         device=str(dev.device_kind),
         platform=dev.platform,
         host=platform.node(),

@@ -67,6 +67,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
     import ngik_jax as nj
 
 import jax
+from _host import provenance  # noqa: E402  (benchmarks/ is the script's folder)
 
 from ngik_jax.collection import TABLE3
 from ngik_jax.optimizers.xnes import default_learning_rate
@@ -534,6 +535,7 @@ def main(argv: list[str] | None = None) -> dict:
         ),
         algorithms={k: dict(label=a.label, optimizer=a.optimizer, note=a.note) for k, a in algs.items()},
         costs=described,
+        provenance=provenance(),
         machine=machine(),
         date=time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         results={p: {k: _jsonable(r) for k, r in rs.items()} for p, rs in results.items()},
