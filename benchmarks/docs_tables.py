@@ -577,7 +577,7 @@ def changes_since(commit: str | None, paths: tuple[str, ...], root: Path = ROOT)
     """The commits after ``commit`` (to HEAD) that touch ``paths``: ``[]`` when current, ``None`` when undecidable."""
     if not commit or not has_history(root) or _git(root, "cat-file", "-e", f"{commit}^{{commit}}") is None:
         return None
-    out = _git(root, "rev-list", f"{commit}..HEAD", "--", *paths)
+    out = _git(root, "rev-list", "--no-merges", f"{commit}..HEAD", "--", *paths)
     return None if out is None else out.split()
 
 
@@ -614,9 +614,16 @@ def _strip_notes(body: str) -> str:
     return re.sub(r"\n*^ *\*Stale:.*$", "", body, flags=re.M).rstrip("\n") + "\n"
 
 
+_FENCE = re.compile(r"^```.*?^```", re.S | re.M)
+
+
 def regions(text: str) -> dict[str, re.Match]:
+    """The regions of a doc by name (markers inside fenced code, such as examples, are not regions)."""
+    fenced = [m.span() for m in _FENCE.finditer(text)]
     out = {}
     for m in _REGION.finditer(text):
+        if any(a <= m.start() < b for a, b in fenced):
+            continue
         if m.group("name") in out:
             raise ValueError(f"region {m.group('name')!r} appears twice")
         out[m.group("name")] = m
