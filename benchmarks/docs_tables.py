@@ -550,6 +550,23 @@ def _perf_learning_rates(r):
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- docs/hybrid.md
+
+
+@table("hybrid-gpu", "docs/hybrid.md", {"hybrid_gpu.json": SOLVE})
+def _hybrid_gpu(r):
+    h = r["hybrid_gpu.json"]
+    x, n = h["results"]["reach"]["xnes"], h["results"]["reach"]["xnes_newton"]
+    problems = len(x["cost"])
+    return (
+        f"- The same on one {device(h)} with {thou(problems)} problems (`hybrid_gpu.json`): xNES + Newton "
+        f"{n['median_error_mm']:.4f} mm median (p90 {n['p90_error_mm']:.4f}), feasible {n['feasible']:.0%}, against "
+        f"xNES's {x['median_error_mm']:.2f} mm, in {n['wall_s'] / x['wall_s']:.2f} of xNES's wall time "
+        f"({n['wall_s']:.2f} s against {x['wall_s']:.2f} s); its first call took {n['first_s']:.0f} s against "
+        f"{x['first_s']:.0f} s."
+    )
+
+
 # ---------------------------------------------------------------- the machinery
 
 
