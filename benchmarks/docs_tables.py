@@ -120,13 +120,18 @@ def sig(x: float, n: int = 3) -> str:
     """``n`` significant digits, no exponent (``0.0270``, ``60.1``, ``1 300``)."""
     if x == 0 or not math.isfinite(x):
         return str(x)
-    digits = max(n - 1 - math.floor(math.log10(abs(x))), 0)
-    return thou(round(x, digits), digits)
+    digits = n - 1 - math.floor(math.log10(abs(x)))
+    return thou(round(x, digits), max(digits, 0))
 
 
 def thou(x: float, digits: int = 0) -> str:
     """``27 900``: thousands separated by a space."""
     return f"{x:,.{digits}f}".replace(",", " ")
+
+
+def hundreds(x: float) -> str:
+    """``29 400``: a rate to the hundred (three significant digits under 10 000)."""
+    return thou(round(x, -2)) if x >= 1e4 else sig(x, 3)
 
 
 def ms(seconds: float) -> str:
@@ -565,6 +570,60 @@ def _hybrid_gpu(r):
         f"({n['wall_s']:.2f} s against {x['wall_s']:.2f} s); its first call took {n['first_s']:.0f} s against "
         f"{x['first_s']:.0f} s."
     )
+
+
+# ---------------------------------------------------------------- docs/any_robot.md
+
+_REAL = (
+    ("aloha", "ALOHA (meshes)", "real_robots_cpu_gjk_models.json"),
+    ("jaco", "Jaco (meshes, cylinders)", "real_robots_cpu_gjk_models.json"),
+    ("quadruped", "quadruped (capsules, cylinders)", "real_robots_cpu_gjk_models.json"),
+    ("icub", "iCub (capsules, boxes)", "real_robots_cpu.json"),
+    ("cmu", "CMU humanoid (capsules, ellipsoids)", "real_robots_cpu.json"),
+)
+#: what the real-robot figures measure: the cost on any model, its loading, the maps
+REAL = (*COST, "ngik_jax/solver.py", "ngik_jax/optimizers", "models/third_party", *BUILD[len(SOLVE) :])
+
+
+@table("any-real-robots", "docs/any_robot.md", {"real_robots_cpu_gjk_models.json": REAL, "real_robots_cpu.json": REAL})
+def _any_real_robots(r):
+    lines = [
+        head(
+            "model",
+            "pairs (GJK)",
+            "broad phase on",
+            "off",
+            "on / off",
+            "C MuJoCo, 1 thread",
+            "library / C",
+            "max error within 5 cm (samples)",
+            "contact-free the same",
+            "50-node map: cold, warm, index",
+        )
+    ]
+    for key, label, f in _REAL:
+        m = r[f]["models"][key]
+        on, off = (m["cost"]["3000"][f"broad phase {k}"]["rate"] for k in ("on", "off"))
+        c = m["c_mujoco"]["mj_kinematics+mj_collision"]["1 thread"]
+        gjk = sum(v for k, v in m["pairs"]["kinds"].items() if k.startswith("gjk"))
+        near, same, mp = m["distances"]["near"], m["distances"]["feasibility_same"], m["map"]
+        signs = near["sign_disagreements"]
+        lines.append(
+            row(
+                label,
+                f"{m['npair']} ({gjk})",
+                hundreds(on),
+                hundreds(off),
+                f"{on / off:.2f}" if on / off < 10 else f"{on / off:.1f}",
+                hundreds(c),
+                f"{on / c:.2f}",
+                f"{sig(near['max_abs_err_mm'], 2 if near['max_abs_err_mm'] < 1 else 3)} mm ({thou(near['samples'])}), "
+                f"{signs} sign{'' if signs == 1 else 's'}",
+                f"{thou(same['same'])} of {thou(same['postures'])}",
+                f"{mp['cold_s']:.1f} s, {mp['warm_s']:.1f} s, {mp['smoothness_index']:.2f}",
+            )
+        )
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- the machinery
