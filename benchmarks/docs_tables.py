@@ -650,11 +650,15 @@ def has_history(root: Path = ROOT) -> bool:
 
 
 def changes_since(commit: str | None, paths: tuple[str, ...], root: Path = ROOT) -> list[str] | None:
-    """The commits after ``commit`` (to HEAD) that touch ``paths``: ``[]`` when current, ``None`` when undecidable."""
+    """The commits after ``commit`` (to HEAD) that touch ``paths``, and ``"(uncommitted changes)"`` where the work
+    tree changes them: ``[]`` when current, ``None`` when undecidable."""
     if not commit or not has_history(root) or _git(root, "cat-file", "-e", f"{commit}^{{commit}}") is None:
         return None
     out = _git(root, "rev-list", "--no-merges", f"{commit}..HEAD", "--", *paths)
-    return None if out is None else out.split()
+    if out is None:
+        return None
+    dirty = _git(root, "status", "--porcelain", "--untracked-files=no", "--", *paths)
+    return out.split() + (["(uncommitted changes)"] if dirty else [])
 
 
 def stale_lines(t: Table, results: dict[str, dict], root: Path = ROOT) -> tuple[list[str], bool]:
@@ -768,7 +772,7 @@ def explain(root: Path = ROOT) -> None:
             )
             print(f"{t.name:22} {name:28} {str(prov.get('commit'))[:10]}  {state}")
             for c in (since or [])[:5]:
-                print("    ", _git(root, "log", "-1", "--format=%h %cs %s", c)[:110])
+                print("    ", (_git(root, "log", "-1", "--format=%h %cs %s", c) or c)[:110])
 
 
 def main(argv=None) -> int:

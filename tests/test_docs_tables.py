@@ -129,6 +129,8 @@ def test_the_staleness_rule_reads_git(dt, tmp_path):
     (repo / "code.py").write_text("a = 2\n")
     sh("commit", "-qam", "three: the measured code")
     assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD")]
+    (repo / "code.py").write_text("a = 3\n")  # not committed yet: stale already, so one commit can say so
+    assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD"), "(uncommitted changes)"]
     assert dt.changes_since("f" * 40, ("code.py",), repo) is None  # a commit this history lacks: undecided
     assert dt.changes_since(None, ("code.py",), repo) is None
     assert dt.changes_since(measured, ("code.py",), tmp_path) is None  # no repository
