@@ -626,6 +626,113 @@ def _any_real_robots(r):
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- docs/roadmap_quality.md
+
+RQ = "docs/roadmap_quality.md"
+#: a map's quality: the build (a solve, the grower, the map functions) and the plan across it
+QUALITY = (*BUILD, *PLAN[len(COST) :], "roadmap/quality.py")
+
+
+def _f(v, spec=".2f") -> str:
+    """``map_quality.py``'s cells: ``-`` where a figure does not apply."""
+    return "-" if v is None else format(v, spec)
+
+
+#: map_quality.py's columns: header -> cell of (row, quality, plan)
+_MQ = {
+    "map": lambda r, q, p: r["map"],
+    "nodes": lambda r, q, p: r["nodes"],
+    "coverage": lambda r, q, p: _f(r["coverage"]),
+    "smoothness index": lambda r, q, p: _f(q.get("smoothness_index")),
+    "affine index": lambda r, q, p: _f(q.get("affine_index")),
+    "joint nn / random (rad)": lambda r, q, p: f"{_f(q.get('joint_nn'))} / {_f(q.get('joint_random'))}",
+    "joint nn (rad)": lambda r, q, p: _f(q.get("joint_nn")),
+    "corr": lambda r, q, p: _f(q.get("correlation")),
+    "max step (deg, median)": lambda r, q, p: _f(q.get("max_motor_change_deg"), ".1f"),
+    "max step (deg)": lambda r, q, p: _f(q.get("max_motor_change_deg"), ".1f"),
+    "nn joined": lambda r, q, p: _f(q.get("nn_edge_share")),
+    "long edges": lambda r, q, p: _f(q.get("long_edge_share")),
+    "free from rest (rad)": lambda r, q, p: _f(q.get("free_from_rest")),
+    "plan nodes": lambda r, q, p: p.get("nodes", "-"),
+    "plan max step (deg)": lambda r, q, p: _f(p.get("max_motor_step_deg"), ".1f"),
+    "plan path ratio": lambda r, q, p: _f(p.get("path_ratio")),
+    "build (s)": lambda r, q, p: f"{r['build_s']:.1f}",
+}
+#: map_quality.py's own columns, in its order
+_MQ_ALL = tuple(c for c in _MQ if c not in ("joint nn (rad)", "max step (deg)"))
+
+
+def map_quality_table(*results: dict, columns=_MQ_ALL) -> str:
+    """``map_quality.py``'s table of one or more result files' maps, with the chosen columns."""
+    lines = [head(*columns)]
+    for res in results:
+        for r in res["maps"]:
+            q, p = r.get("quality") or {}, r.get("plan") or {}
+            lines.append(row(*(_MQ[c](r, q, p) for c in columns)))
+    return "\n".join(lines)
+
+
+@table("rq-cpu", RQ, {"map_quality_cpu_cpu.json": QUALITY})
+def _rq_cpu(r):
+    return map_quality_table(r["map_quality_cpu_cpu.json"])
+
+
+@table("rq-cpu-earlier", RQ, {"map_quality_cpu_cpu_earlier_machine.json": QUALITY})
+def _rq_cpu_earlier(r):
+    cols = (
+        "map",
+        "nodes",
+        "smoothness index",
+        "affine index",
+        "joint nn (rad)",
+        "corr",
+        "max step (deg)",
+        "plan nodes",
+    )
+    return map_quality_table(r["map_quality_cpu_cpu_earlier_machine.json"], columns=cols)
+
+
+@table("rq-gpu-preset-cpu", RQ, {"map_quality_gpu_cpu.json": QUALITY})
+def _rq_gpu_preset_cpu(r):
+    return map_quality_table(r["map_quality_gpu_cpu.json"], columns=tuple(c for c in _MQ_ALL if c != "affine index"))
+
+
+@table("rq-gpu", RQ, {"map_quality_gpu_gpu.json": QUALITY, "map_quality_gpu_gpu_4maps.json": QUALITY})
+def _rq_gpu(r):
+    return map_quality_table(r["map_quality_gpu_gpu.json"], r["map_quality_gpu_gpu_4maps.json"])
+
+
+@table("rq-reference", RQ, {"map_reference_cpu.json": (*QUALITY, "benchmarks/map_reference.py")})
+def _rq_reference(r):
+    lines = [
+        head(
+            "map",
+            "nodes kept",
+            "grown: index",
+            "grown: corr",
+            "reference: index",
+            "reference: corr",
+            "reference: joint nn (rad)",
+            "affine index (grown)",
+        )
+    ]
+    for x in r["map_reference_cpu.json"]["rows"]:
+        g, ref = x["grown"], x["reference"]
+        lines.append(
+            row(
+                x["map"],
+                f"{x['kept']} of {x['points']}",
+                _f(g["smoothness_index"]),
+                _f(g["correlation"]),
+                _f(ref["smoothness_index"]),
+                _f(ref["correlation"]),
+                _f(ref["joint_nn"]),
+                _f(g["affine_index"]),
+            )
+        )
+    return "\n".join(lines)
+
+
 # ---------------------------------------------------------------- the machinery
 
 
