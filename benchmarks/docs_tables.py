@@ -510,9 +510,13 @@ _T3 = (
 
 
 def _mean_se(mean: float, se: float) -> str:
-    """Enough digits of the mean to show the standard error's first digit (3 to 4 significant)."""
-    need = 3 if se == 0 else math.floor(math.log10(abs(mean))) - math.floor(math.log10(se)) + 1
-    return f"{sig(mean, min(max(need, 3), 4))} +/- {sig(se, 1) if se else 0}"
+    """Enough digits of the mean to show the standard error's first digit (3 to 4 significant); the error
+    to one significant digit, two where that digit is 1 or 2."""
+    if se == 0:
+        return f"{sig(mean, 3)} +/- 0"
+    need = math.floor(math.log10(abs(mean))) - math.floor(math.log10(se)) + 1
+    lead = int(f"{se:e}"[0])
+    return f"{sig(mean, min(max(need, 3), 4))} +/- {sig(se, 2 if lead < 3 else 1)}"
 
 
 @table("perf-table3", PERF, {"table3_gpu_posture1.json": SOLVE, "table3_gpu_posture2.json": SOLVE})
@@ -570,6 +574,35 @@ def _hybrid_gpu(r):
         f"({n['wall_s']:.2f} s against {x['wall_s']:.2f} s); its first call took {n['first_s']:.0f} s against "
         f"{x['first_s']:.0f} s."
     )
+
+
+_HYBRID_T3 = (
+    ("xnes", "xNES, 30 000"),
+    ("xnes_long", "xNES, 100 000"),
+    ("xnes_lbfgs", "xNES + L-BFGS"),
+    ("xnes_newton", "xNES + Newton"),
+    ("xnes_adam", "xNES + Adam"),
+    ("interleaved", "interleaved (Newton)"),
+    ("cmaes", "CMA-ES (pycma)"),
+    ("grad_lbfgs", "L-BFGS alone from home"),
+    ("grad_newton", "Newton alone from home"),
+)
+
+
+@table("hybrid-table3-cpu", "docs/hybrid.md", {"hybrid_cpu.json": SOLVE})
+def _hybrid_table3_cpu(r):
+    res = r["hybrid_cpu.json"]["results"]
+    p1, p2 = res["posture1"], res["posture2"]
+
+    def cost(x):
+        return _mean_se(x["mean_cost"], x["se_cost"]) if x["se_cost"] else sig(x["mean_cost"])
+
+    lines = [head("method", "posture 1", "posture 2", "wall / xNES (1, 2)")]
+    for key, label in _HYBRID_T3:
+        a, b = p1[key], p2[key]
+        ratio = f"{a['wall_s'] / p1['xnes']['wall_s']:.2f}, {b['wall_s'] / p2['xnes']['wall_s']:.2f}"
+        lines.append(row(label, cost(a), cost(b), ratio))
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- docs/any_robot.md
