@@ -605,6 +605,22 @@ def _hybrid_table3_cpu(r):
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------- docs/scaling.md
+
+
+@table("scaling-baseline", "docs/scaling.md", {"scaling_gpu.json": (*BUILD, "ngik_jax/sharding.py")})
+def _scaling_baseline(r):
+    res = r["scaling_gpu.json"]
+    t = next(x for x in res["throughput"] if x["devices"] == 1)
+    b = next(x for x in res["build"] if x["devices"] == 1)
+    return (
+        f"Its one-device baseline on an {device(res)} (`scaling.py --devices 1`, `scaling_gpu.json`): "
+        f"{sci(t['postures_per_s'])} full-cost postures/s at batch {thou(t['batch'])} through `Solver.evaluate`, and a "
+        f"{thou(b['nodes'])}-node 3-D reach map ({thou(res['settings']['problems'])} problems a round, compiled) in "
+        f"{b['wall_s']:.1f} s, {b['solve_s']:.1f} s of it solving and {b['connect_s']:.1f} s connecting."
+    )
+
+
 # ---------------------------------------------------------------- docs/any_robot.md
 
 _REAL = (
