@@ -46,10 +46,16 @@ def _git(*args: str) -> str | None:
 
 
 def git_state() -> tuple[str | None, bool | None]:
-    """(HEAD's full commit, whether tracked files differ from it); ``(None, None)`` without git."""
+    """(HEAD's full commit, whether tracked files differ from it); ``(None, None)`` without git.
+
+    Where the tree was copied without its history (a GPU machine given the
+    working tree only), ``$NGIK_BENCH_COMMIT`` names the commit it was copied
+    from (its dirtiness then unknown).
+    """
     commit = _git("rev-parse", "HEAD")
     if commit is None:
-        return None, None
+        given = os.environ.get("NGIK_BENCH_COMMIT")
+        return (given, None) if given else (None, None)
     status = _git("status", "--porcelain", "--untracked-files=no")
     return commit, (bool(status) if status is not None else None)
 

@@ -725,13 +725,17 @@ def main(argv=None) -> dict:
         settings={k: v for k, v in vars(args).items() if k != "out"},
         models={},
     )
-    for name in names:
-        res["models"][name] = bench_model(name, args)
-    res["load_avg_after"] = os.getloadavg()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"real_robots_{device.platform}.json"
-    path.write_text(json.dumps(res, indent=2, default=str))
+    for name in names:
+        try:
+            res["models"][name] = bench_model(name, args)
+        except ModuleNotFoundError as e:  # dm_control's models where it is not installed
+            print(f"  {name}: skipped ({e})", flush=True)
+            res.setdefault("skipped", {})[name] = str(e)
+        res["load_avg_after"] = os.getloadavg()
+        path.write_text(json.dumps(res, indent=2, default=str))  # after every model: a later failure keeps these
     print(f"\nReal robots ({res['device']}, {res['cpu']}, {res['cpu_count']} cores, commit {res['git_commit'][:10]})\n")
     for name, r in res["models"].items():
         print(markdown(name, r) + "\n")

@@ -237,6 +237,28 @@ def test_expm_symmetric_matches_scipy():
     np.testing.assert_allclose(expm_symmetric(jnp.asarray(a)), scipy.linalg.expm(a), rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("radius", [1e-5, 0.05, 0.7, 1.4, 3.0, 20.0, 60.0])
+def test_expm_symmetric_exact_to_float32_at_every_scale(radius):
+    """The series with scaling and squaring is as exact as the eigendecomposition it replaced.
+
+    At d = 41 (the iCub's motors), from matrices far inside the no-squaring
+    range to ones needing six squarings; the reference is float64 scipy of
+    the same float32 input, the error relative to the result's norm.
+    """
+    rng = np.random.default_rng(int(radius * 1000))
+    m = rng.normal(size=(41, 41))
+    m = (m + m.T) / 2
+    a = jnp.asarray(m * radius / np.abs(np.linalg.eigvalsh(m)).max(), jnp.float32)
+    ref = scipy.linalg.expm(np.asarray(a, np.float64))
+    scale = np.linalg.norm(ref, 2)
+    got = np.asarray(jax.jit(expm_symmetric)(a), np.float64)
+    w, v = np.linalg.eigh(np.asarray(a))
+    by_eigh = (v * np.exp(w)) @ v.T  # float32 eigh, the former route
+    err, err_eigh = np.abs(got - ref).max() / scale, np.abs(by_eigh - ref).max() / scale
+    assert err < max(4 * err_eigh, 1e-6), (err, err_eigh)
+    np.testing.assert_allclose(got, got.T)  # symmetric
+
+
 def _rotated_ellipsoid(d: int, condition: float):
     rng = np.random.default_rng(0)
     q, _ = np.linalg.qr(rng.normal(size=(d, d)))

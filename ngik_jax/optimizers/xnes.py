@@ -16,8 +16,9 @@ One generation with population ``lambda``:
 3. ``g_delta = sum_k u_k z_k``, ``G_M = sum_k u_k (z_k z_k^T - I)``,
    ``g_sigma = tr(G_M) / d``, ``G_B = G_M - g_sigma I``.
 4. ``mu += eta_mu sigma B g_delta``; ``sigma *= exp(eta_sigma / 2 g_sigma)``;
-   ``B = B @ expm(eta_B / 2 G_B)``, a *matrix* exponential, computed exactly
-   through ``eigh`` since ``G_B`` is symmetric.
+   ``B = B @ expm(eta_B / 2 G_B)``, a *matrix* exponential, computed to
+   float32 rounding by scaling and squaring a Taylor series
+   (:func:`expm_symmetric`).
 
 ``B`` is renormalised to ``|det B| = 1`` every ``renorm_every`` generations
 (float32 drift) and ``sigma`` is clamped to ``[sigma_min, sigma_max]``.
@@ -175,17 +176,59 @@ def rank_utilities(costs: Array, weights: Array) -> Array:
     return jnp.zeros_like(weights).at[order].set(weights)
 
 
+#: Taylor degree of :func:`expm_symmetric`, and the norm up to which it needs no squaring: the
+#: series' remainder past that degree is under float32's unit roundoff, relative to ``expm``,
+#: for every matrix of norm <= ``_EXPM_THETA`` (``sum_{k>12} t^k / k! <= 2^-24 e^-t`` at t = 1.4037).
+_EXPM_DEGREE = 12
+_EXPM_THETA = 1.4036
+#: float32's exponential overflows beyond 88: more squarings than reach that are never needed
+_EXPM_MAX_SQUARINGS = 7
+_HIGHEST = jax.lax.Precision.HIGHEST
+
+
+def _mm(a: Array, b: Array) -> Array:
+    """A matrix product at full float32 precision (not TF32 / bf16 passes on GPUs)."""
+    return jnp.matmul(a, b, precision=_HIGHEST)
+
+
 def expm_symmetric(A: Array) -> Array:
-    """Matrix exponential of a symmetric matrix via its eigendecomposition.
+    """Matrix exponential of a symmetric matrix, exact to float32 rounding, in matrix products.
+
+    Scaling and squaring: ``A`` is halved ``s`` times until its infinity norm
+    (a bound on its spectral radius) is under ``1.4036``, where the degree-12
+    Taylor series is exact to float32's unit roundoff relative to the result;
+    the series is summed by Paterson-Stockmeyer (six matrix products) and
+    squared back ``s`` times (``s = 0`` for the matrices xNES makes at its
+    default rates). Every product runs at full float32 precision. It replaces
+    an eigendecomposition (``eigh``), which agrees with it to float32 rounding
+    (``tests/test_optimizers.py``) but is most of a generation's time on a GPU
+    (0.52 ms of 0.63 ms on an H200, for d = 41; ``benchmarks/latency.py``).
 
     Args:
       A: (d, d) symmetric matrix.
 
     Returns:
-      (d, d) ``expm(A) = V diag(exp(w)) V^T``.
+      (d, d) ``expm(A)``.
     """
-    w, V = jnp.linalg.eigh(A)
-    return (V * jnp.exp(w)) @ V.T
+    d = A.shape[-1]
+    norm = jnp.max(jnp.sum(jnp.abs(A), axis=-1))
+    s = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-30) / _EXPM_THETA))
+    s = jnp.clip(jnp.where(jnp.isfinite(s), s, _EXPM_MAX_SQUARINGS), 0, _EXPM_MAX_SQUARINGS).astype(jnp.int32)
+    X = A * jnp.exp2(-s.astype(A.dtype))
+    eye = jnp.eye(d, dtype=A.dtype)
+    X2 = _mm(X, X)
+    X3 = _mm(X2, X)
+    X4 = _mm(X2, X2)
+    c = [1.0 / math.factorial(k) for k in range(_EXPM_DEGREE + 1)]
+
+    def block(j: int) -> Array:  # sum_{i<4} c_{4j+i} X^i
+        return c[4 * j] * eye + c[4 * j + 1] * X + c[4 * j + 2] * X2 + c[4 * j + 3] * X3
+
+    E = c[12] * X4 + block(2)
+    E = _mm(E, X4) + block(1)
+    E = _mm(E, X4) + block(0)
+    E = jax.lax.fori_loop(0, s, lambda _, M: _mm(M, M), E)
+    return 0.5 * (E + E.T)
 
 
 def _natural_gradients(z: Array, u: Array) -> tuple[Array, Array, Array]:
@@ -289,7 +332,7 @@ def xnes(
         if diagonal:
             B = state.B * jnp.exp(0.5 * params.eta_B * jnp.diagonal(G_B))[None, :]
         else:
-            B = state.B @ expm_symmetric(0.5 * params.eta_B * G_B)
+            B = _mm(state.B, expm_symmetric(0.5 * params.eta_B * G_B))
         gen = state.gen + 1
         B = jax.lax.cond(gen % renorm_every == 0, _renormalize, lambda b: b, B)
         best_x, best_cost = update_best(state.best_x, state.best_cost, X, costs)
