@@ -252,7 +252,7 @@ cost = nj.compose(
     reach=nj.costs.position(robot, "l_palm", (0.25, 0.2, 0.15), weight=1e4),
 )
 def split(solver, q0, key, problem):
-    t = time.perf_counter(); low = solver._one.lower(q0, key, problem, solver.optimizer_params)
+    t = time.perf_counter(); low = solver.lower()
     tr = time.perf_counter() - t
     t = time.perf_counter(); comp = low.compile(); co = time.perf_counter() - t
     t = time.perf_counter(); jax.block_until_ready(comp(q0, key, problem, solver.optimizer_params)); run = time.perf_counter() - t
@@ -359,9 +359,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(RESULTS))
     args = ap.parse_args()
     if args.expm == "eigh":
-        import ngik_jax.optimizers.xnes as xnes_module
-
-        xnes_module.expm_symmetric = _expm_by_eigh
+        sys.modules["ngik_jax.optimizers.xnes"].expm_symmetric = _expm_by_eigh  # what tell() calls
     plat = jax.default_backend()
     res = dict(host_info(), platform=plat, device=str(jax.devices()[0].device_kind), expm=args.expm)
     parts = args.parts.split(",")

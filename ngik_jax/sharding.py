@@ -41,7 +41,7 @@ from jax.sharding import PartitionSpec as P
 
 from ngik_jax.errors import InvalidParameterError
 
-__all__ = ["BATCH_AXIS", "BatchPlacement", "batch_mesh", "resolve_devices"]
+__all__ = ["BATCH_AXIS", "BatchPlacement", "batch_mesh", "bucket_size", "resolve_devices"]
 
 BATCH_AXIS = "batch"
 """Name of the mesh axis that the problem batch is split along."""
@@ -145,18 +145,40 @@ def batch_mesh(devices: Any = "auto") -> Mesh:
     return Mesh(np.asarray(resolve_devices(devices), dtype=object), (BATCH_AXIS,))
 
 
+def bucket_size(n: int) -> int:
+    """The batch size a batch of ``n`` is padded to, so that nearby sizes share one compiled program.
+
+    Sizes up to 8 stay as they are; above, ``n`` is rounded up to the next
+    of ``{4, 5, 6, 7} * 2**k`` (10, 12, 14, 16, 20, 24, 28, 32, 40, ...): four
+    programs per doubling, at most a quarter of a batch padding.
+
+    >>> [bucket_size(n) for n in (1, 8, 9, 17, 100, 1000)]
+    [1, 8, 10, 20, 112, 1024]
+    """
+    n = int(n)
+    if n <= 8:
+        return max(n, 1)
+    k = (n - 1).bit_length() - 3  # n - 1 in [4 * 2**k, 8 * 2**k)
+    return -(-n // (1 << k)) * (1 << k)
+
+
 class BatchPlacement:
     """Places batched inputs along a device mesh and brings results home.
 
     Args:
       devices: see :func:`resolve_devices`.
+      buckets: pad every batch to :func:`bucket_size` (then to a multiple of
+        the device count), so that a batch of a new size within a bucket runs
+        the program compiled for the bucket. Off: to the device count only.
 
     Attributes:
       mesh: the one-axis :class:`~jax.sharding.Mesh`.
       n_devices: how many devices share a batch.
+      buckets: whether batches are padded to buckets.
     """
 
-    def __init__(self, devices: Any = "auto"):
+    def __init__(self, devices: Any = "auto", *, buckets: bool = False):
+        self.buckets = bool(buckets)
         self.mesh = batch_mesh(devices)
         self.n_devices = int(self.mesh.devices.size)
         self.batched = NamedSharding(self.mesh, P(BATCH_AXIS))
@@ -167,9 +189,10 @@ class BatchPlacement:
         return f"BatchPlacement({self.n_devices} device(s), {'/'.join(kinds)})"
 
     def padded(self, n: int) -> int:
-        """The batch size ``n`` rounded up to a multiple of the device count."""
+        """The batch size ``n`` (its :func:`bucket_size` with ``buckets``) rounded up to a multiple of the device count."""
         k = self.n_devices
-        return -(-int(n) // k) * k
+        n = bucket_size(n) if self.buckets else int(n)
+        return -(-n // k) * k
 
     def put(self, tree: Any, n: int) -> Any:
         """Lay out a pytree of (n, ...) host arrays along the mesh.

@@ -19,6 +19,7 @@ per-problem is data: changing it does not recompile.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -172,7 +173,10 @@ class Solver:
         device ``jax.devices()`` lists: all local GPUs, or all hosts' after
         :func:`jax.distributed.initialize`), a count, a list of devices or a
         one-axis mesh (see :mod:`ngik_jax.sharding`). A batch is split along
-        its problem axis (padded to a multiple of the device count); the
+        its problem axis, padded to its bucket
+        (:func:`~ngik_jax.sharding.bucket_size`: a batch of a new size within
+        a bucket reuses the compiled program) and to a multiple of the device
+        count; the
         results do not depend on the number of devices, bit for bit where
         tested, as long as XLA compiles the same arithmetic for each mesh
         (``docs/scaling.md``).
@@ -317,7 +321,8 @@ class Solver:
         lo = np.where(lo < robot.lower, np.nextafter(lo, np.float32(np.inf)), lo)
         hi = np.where(hi > robot.upper, np.nextafter(hi, np.float32(-np.inf)), hi)
         self._lower, self._upper = jnp.asarray(lo), jnp.asarray(hi)
-        self.placement = BatchPlacement(devices)
+        # batches padded to a few sizes: a new batch size within a bucket runs the compiled program
+        self.placement = BatchPlacement(devices, buckets=True)
         self._one = jax.jit(self._solve_one)
         self._many = jax.jit(jax.vmap(self._solve_one, in_axes=(0, 0, 0, None)))
         self._eval = jax.jit(jax.vmap(self._evaluate, in_axes=(0, None)))
@@ -478,6 +483,18 @@ class Solver:
         key = jax.random.key(checks.check_seed(seed)) if key is None else _check_keys(key, None, "key")
         return _to_numpy(*self._one(q0, key, self.problem(world, params, weights), self.optimizer_params))
 
+    def lower(self, q0: Any = None, *, seed: int = 0) -> jax.stages.Lowered:
+        """The program :meth:`solve` runs, traced and lowered but not compiled (for inspection and AOT).
+
+        Its ``.as_text()`` is the StableHLO (its size tracks compile time:
+        ``tests/test_latency.py`` bounds it), ``.compile()`` compiles it
+        ahead of time (``benchmarks/latency.py`` times the two apart).
+        """
+        q0 = self.robot.home if q0 is None else q0
+        q0 = jnp.asarray(self.robot.check_posture(q0, batch=False), jnp.float32)
+        key = jax.random.key(checks.check_seed(seed))
+        return self._one.lower(q0, key, self.problem(), self.optimizer_params)
+
     def solve_batch(
         self,
         q0: Any,
@@ -508,19 +525,26 @@ class Solver:
         Q0 = self._check_batch_starts(q0)
         n = Q0.shape[0]
         self.check_batch_memory(n)
+        place = self.placement
+        # everything of the batch's size is made on the host or at the bucket's size, so that a batch
+        # of a new size within a bucket compiles nothing (tests/test_latency.py)
+        m = place.padded(n)
         if keys is None:
-            base = jax.random.key(checks.check_seed(seed))
-            keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n))
+            keys = _fold_in_keys(jax.random.key(checks.check_seed(seed)), m)  # problem i: fold_in(key, i)
+            Q0 = _pad_rows(Q0, m)
         else:
             keys = _check_keys(keys, n, "keys")
-        problems = self.stack([self.problem()] * n) if problems is None else self._check_problem(problems, n)
-        place = self.placement
+        if problems is None:
+            problems = jax.tree_util.tree_map(lambda a: np.repeat(np.asarray(a)[None], len(Q0), 0), self.problem())
+        else:
+            problems = self._check_problem(problems, n)
+            problems = jax.tree_util.tree_map(lambda a: _pad_rows(np.asarray(a), len(Q0)), problems)
         oparams = (
             self.optimizer_params
             if optimizer_params is None
             else self._check_optimizer_params(optimizer_params, "optimizer_params")
         )
-        args = place.put((Q0, keys, problems), n) + (place.replicate(oparams),)
+        args = place.put((Q0, keys, problems), len(Q0)) + (place.replicate(oparams),)
         return _to_numpy(*place.gather(self._many(*args), n))
 
     def polish(self, q0: Any, *, problems: Problem | None = None) -> SolveResult:
@@ -679,7 +703,7 @@ class Solver:
         Q0 = self.robot.check_posture(q0)
         if Q0.ndim != 2 or Q0.shape[0] == 0:
             raise ShapeError(f"q0 for a batch must be (P, {self.robot.n_motors}) with P >= 1, got {Q0.shape}")
-        return jnp.asarray(Q0, jnp.float32)
+        return np.asarray(Q0, np.float32)
 
     def _check_optimizer_params(self, params: Any, name: str) -> Any:
         default = self.optimizer.default_params()
@@ -737,6 +761,17 @@ class Solver:
                     if field == "weights" and np.any(np.asarray(a) < 0):
                         raise InvalidParameterError(f"{name}.weights[{term!r}] must be >= 0")
         return problem
+
+
+@partial(jax.jit, static_argnums=1)
+def _fold_in_keys(key: jax.Array, m: int) -> jax.Array:
+    """(m,) keys ``fold_in(key, i)``, one program per batch size."""
+    return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(m))
+
+
+def _pad_rows(a: np.ndarray, m: int) -> np.ndarray:
+    """A host array's leading axis padded to ``m`` rows by repeating its last."""
+    return a if len(a) >= m else np.concatenate([a, np.repeat(a[-1:], m - len(a), axis=0)])
 
 
 def _check_keys(keys: Any, n: int | None, name: str) -> jax.Array:

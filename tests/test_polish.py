@@ -140,7 +140,11 @@ def test_batched_polish_has_per_problem_targets_and_matches_single_solves(arm, s
     key = jax.random.fold_in(jax.random.key(5), 1)  # problem 1's key in the batch
     one = solver.solve(np.zeros(2), key=key, params={"reach": {"target": targets[1]}})
     np.testing.assert_allclose(one.q, batch.q[1], atol=1e-5)
-    assert int(one.polish_steps) == int(batch.polish_steps[1])
+    np.testing.assert_allclose(one.cost, batch.cost[1], rtol=1e-3, atol=1e-7)
+    # a batched program rounds its matrix products in another order than a single one (xNES's
+    # exponential is matrix products), so the search ends a few ulps apart and L-BFGS may take
+    # a few steps more or fewer to the same posture
+    assert abs(int(one.polish_steps) - int(batch.polish_steps[1])) <= 3
 
 
 def test_polish_holds_the_joint_limits(arm, smooth_cost, solvers):
