@@ -127,6 +127,17 @@ class CostValue(NamedTuple):
     feasible: jax.Array
 
 
+def _is_bool(a: Any) -> bool:
+    """``a`` is a bool or an array of bools (NumPy, JAX or a list of them)."""
+    dtype = getattr(a, "dtype", None)
+    if dtype is None:
+        try:
+            dtype = np.asarray(a).dtype
+        except (TypeError, ValueError):
+            return False
+    return np.dtype(dtype) == np.bool_
+
+
 def _finite_as(a: Any, dtype: Any) -> bool:
     """``a`` is numeric (not strings: ``"10"`` is no number) and stays finite once cast to ``dtype``
     (float32 overflows at 3.4e38)."""
@@ -376,6 +387,8 @@ class Cost:
 
         Raises:
           UnknownNameError: not a term of this cost; ShapeError: another structure or shape.
+          InvalidParameterError: NaN or infinite values, or booleans where the
+            defaults are numbers (a bool is no number; the parameter is named).
         """
         if params is not None and not isinstance(params, Mapping):
             raise InvalidParameterError(f"params must be a dict term name -> params, got {type(params).__name__}")
@@ -392,9 +405,15 @@ class Cost:
             ref = jax.tree_util.tree_structure(out[name])
             if jax.tree_util.tree_structure(p) != ref:
                 raise ShapeError(f"parameters of term {name!r} must have structure {ref}")
-            for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(out[name])):
+            leaves = jax.tree_util.tree_flatten_with_path(p)[0]
+            for (path, a), b in zip(leaves, jax.tree_util.tree_leaves(out[name])):
                 if np.shape(a) != np.shape(b):
                     raise ShapeError(f"parameter of term {name!r} must have shape {np.shape(b)}, got {np.shape(a)}")
+                if _is_bool(a) and not _is_bool(b):  # True is no number (as weights and postures refuse it)
+                    raise InvalidParameterError(
+                        f"parameter {jax.tree_util.keystr(path) or '(the whole pytree)'} of term {name!r} "
+                        f"must be numbers ({np.asarray(b).dtype}), not booleans: got bools of shape {np.shape(a)}"
+                    )
                 if not _finite_as(a, np.asarray(b).dtype):
                     raise InvalidParameterError(
                         f"parameter of term {name!r} contains NaN or inf "

@@ -106,12 +106,29 @@ def unknown_name(kind: str, name: str, valid: Iterable[str]) -> UnknownNameError
     return UnknownNameError(f"unknown {kind} {name!r}; {hint}")
 
 
+def _holds_bool(value: object) -> bool:
+    """A (nested) list or tuple holds a Python or NumPy bool, or an array of bools, somewhere."""
+    import numpy as np
+
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, bool | np.bool_):
+            return True
+        if isinstance(v, list | tuple):
+            stack.extend(v)
+        elif getattr(v, "dtype", None) == np.bool_:
+            return True
+    return False
+
+
 def as_float64(value: object, what: str, *, bools: bool = True):
     """``value`` as a float64 NumPy array, or an :class:`InvalidParameterError` naming ``what``.
 
     Only the conversion is checked (strings, ``None``, complex numbers, ragged
-    lists and objects are refused; booleans too with ``bools=False``: a bool
-    or an array of bools is no number); shapes and finiteness are the caller's.
+    lists and objects are refused; booleans too with ``bools=False``: a bool,
+    an array of bools or a list holding one, ``[True, 1.0]``, is no number);
+    shapes and finiteness are the caller's.
     """
     import warnings
 
@@ -132,7 +149,11 @@ def as_float64(value: object, what: str, *, bools: bool = True):
             raise refuse(" (numbers, not booleans)")
         with warnings.catch_warnings():
             warnings.simplefilter("error", np.exceptions.ComplexWarning)
-            return np.asarray(value, dtype=np.float64)
+            arr = np.asarray(value, dtype=np.float64)
+        # a list mixing booleans and numbers converts to float64 ([True, 1.0] -> [1.0, 1.0]): look inside it
+        if not bools and isinstance(value, list | tuple) and _holds_bool(value):
+            raise refuse(" (numbers, not booleans)")
+        return arr
     except InvalidParameterError:
         raise
     except ValueError as exc:

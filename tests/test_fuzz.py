@@ -1147,6 +1147,36 @@ def test_strings_and_booleans_are_no_numbers(toy, cost, stubbed):
     assert float(cost.with_weights(pos=np.float32(3))["pos"]) == 3.0
 
 
+def test_booleans_inside_lists_and_parameters_are_no_numbers(toy, cost, stubbed):
+    """Issue 26, left over: a list mixing booleans and numbers converted silently ([True, 1.0] -> [1.0, 1.0]),
+    and bool arrays were taken as a term's parameters (True -> 1.0)."""
+    posture = r"posture for 'toy_arm' must be numeric \(numbers, not booleans\)"
+    param = r"parameter \['target'\] of term 'pos' must be numbers \(float32\), not booleans"
+    cases = [
+        (lambda: toy.check_posture([True, 1.0, 0.0]), posture),
+        (lambda: toy.check_posture([0.0, 1.0, np.False_]), posture),
+        (lambda: toy.check_posture([[0.0, 1.0, 2.0], [0.5, 0.5, True]]), posture),  # a batch, deep inside
+        (lambda: toy.check_posture((np.zeros(1), np.ones(1, bool), np.zeros(1))), posture),
+        (lambda: nj.forward(toy, [1.0, True, 0.0]), "not booleans"),
+        (lambda: cost.with_params(pos={"target": np.ones(3, bool)}), param),
+        (lambda: cost.with_params(pos={"target": jnp.array([True, False, True])}), param),
+        (lambda: stubbed.solve(np.zeros(3), params={"pos": {"target": np.ones(3, bool)}}), param),
+        (lambda: cost.with_weights(pos=np.ones((), bool)), r"weight of term 'pos' must be a number"),
+        (lambda: cost.with_weights(pos=jnp.array(True)), r"weight of term 'pos' must be a number"),
+    ]
+    for fn, pattern in cases:
+        with pytest.raises(nj.InvalidParameterError, match=pattern):
+            fn()
+    assert toy.check_posture([1, 0.5, np.float32(2)]).tolist() == [1.0, 0.5, 2.0]  # numbers of any kind pass
+    assert np.asarray(cost.with_params(pos={"target": np.array([1, 0, 1])})["pos"]["target"]).tolist() == [1, 0, 1]
+
+    def masked(poses, q, world, p):  # a term of one's own may take booleans: where its defaults are booleans
+        return jnp.sum(jnp.where(p["on"], q, 0.0) ** 2)
+
+    own = nj.compose(m=costs.term(masked, {"on": jnp.ones(3, bool)}))
+    assert np.asarray(own.with_params(m={"on": np.array([True, False, True])})["m"]["on"]).tolist() == [1, 0, 1]
+
+
 def test_a_task_returning_another_dimension_than_it_declares_is_named():
     """Issue 26: declared 3, returning 2 was a reshape TypeError from inside JAX."""
 
