@@ -595,6 +595,7 @@ class Grower:
                         }
                     )
                     stats.success_rate = sum(h["added"] for h in stats.history) / max(stats.solves, 1)
+                    stats.nodes, stats.coverage = stats.history[-1]["nodes"], stats.history[-1]["coverage"]
                     if checkpoint is not None:
                         self._save(checkpoint, rm, seed, rnd, idle, stats)
                 if report is not None:
@@ -718,7 +719,7 @@ def _checkpoint_stats(st: dict[str, Any], where: str) -> tuple[GrowStats, int, i
 def _check_counts(stats: GrowStats, rm: Roadmap, name: str, where: str) -> None:
     """The checkpoint's statistics against its roadmap: each history row is one
     round (``round`` 1, 2, ...), its ``nodes`` the map's count after that round
-    (the one before plus ``added``), and the last row's count the roadmap's."""
+    (the one before plus ``added``), and the last row's count the roadmap's, as is ``nodes``."""
     h, held = stats.history, len(rm.nodes_in_map(name))
 
     def refuse(what: str) -> None:
@@ -736,6 +737,11 @@ def _check_counts(stats: GrowStats, rm: Roadmap, name: str, where: str) -> None:
             )
     if h and h[-1]["nodes"] != held:
         refuse(f"its statistics end with {h[-1]['nodes']} nodes in map {name!r}, its roadmap holds {held}")
+    # statistics.nodes: the count after the last round (checkpoints written before 2026-12-24 held the
+    # count at its start, as the build had it when it wrote them: both are the roadmap's own)
+    counts = {held} | ({held - h[-1]["added"]} if h else set())
+    if stats.nodes not in counts:
+        refuse(f"its statistics count {stats.nodes} nodes, its roadmap holds {held} in map {name!r}")
 
 
 class GrowInterrupted(KeyboardInterrupt):

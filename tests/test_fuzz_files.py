@@ -746,6 +746,11 @@ def checkpoint_with(checkpoint_file, tmp_path, key, value):
             lambda s: {**s, "history": [{**s["history"][0], "round": 7}]},
             r"inconsistent: statistics.history\[0\] is of round 7, not 1",
         ),
+        (  # issue 26, left over: statistics.nodes was not checked
+            "grower.stats",
+            lambda s: {**s, "nodes": s["nodes"] + 3},
+            r"inconsistent: its statistics count \d+ nodes, its roadmap holds \d+ in map 'reach'",
+        ),
     ],
 )
 def test_crafted_checkpoint_fields_are_refused_before_anything_is_grown(
@@ -802,6 +807,17 @@ def test_grow_into_another_robot_s_roadmap_names_the_motor_count(grower):
     beyond.add_nodes(np.full((1, 3), 2.9), np.array([[0.5, 0.0]]), np.zeros(1), map="reach")
     with pytest.raises(nj.InvalidParameterError, match=r"grow\(roadmap=...\).*motor 'j1'.*\[-2.5, 2.5\]"):
         grower.grow(roadmap=beyond)
+
+
+def test_a_checkpoint_s_statistics_count_its_roadmap_s_nodes(grower, checkpoint_file, tmp_path):
+    """statistics.nodes is the count after the checkpoint's last round; one written before that (the count at
+    the round's start, as builds then wrote it) still resumes; any other count is refused (above)."""
+    _, _, entries = decode(checkpoint_file)
+    stats = next(e[2] for e in entries if e[0] == "grower.stats")
+    assert stats["nodes"] == stats["history"][-1]["nodes"] > 0
+    assert stats["coverage"] == stats["history"][-1]["coverage"]
+    old = checkpoint_with(checkpoint_file, tmp_path, "grower.stats", lambda s: {**s, "nodes": 0, "coverage": 0.0})
+    assert resume_or_refuse(grower, old) is not None
 
 
 def test_a_checkpoint_with_newer_statistics_fields_still_resumes(grower, checkpoint_file, tmp_path):
