@@ -851,6 +851,11 @@ plan = planner.plan(human.home, goal, map="right_hand_xz", world_key=grower.chec
 print(f"path through nodes {plan.nodes}: {plan.length:.2f} rad, {plan.duration:.1f} s")
 display(Image(filename=str(roadmap.plot_map(rm, OUT / "reach_map.png", path_nodes=plan.nodes))))
 """),
+    code("""
+# Done with the humanoid's solver and map: let their compiled programs go before the next robot's (each
+# compiled solver or map holds a few hundred MB on a CPU; a later solve here would compile again).
+jax.clear_caches()
+"""),
     md("""
 ## Meshes and other geoms
 
