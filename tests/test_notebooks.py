@@ -13,13 +13,23 @@ checks of :data:`CLAIMS` on the notebook's variables (what it says it shows:
 a solve that improves on its start, a plan found, a re-plan in the moved
 world, a map file that reads back), so a notebook that runs but no longer does
 what its text says fails too.
+
+Memory: one kernel runs at a time, and each reports its peak resident memory, which must stay within
+:data:`PEAK_RSS_HEADROOM` times what was measured (:data:`PEAK_RSS_MIB`). A kernel that dies is named
+with how it ended (its signal), its last resident memory and the machine's available memory; one killed
+from outside (SIGKILL, as the OOM killer of a loaded machine does, or SIGTERM) is run once more, with a
+warning.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import resource
+import signal
+import threading
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -32,6 +42,35 @@ ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 SLOW: set[str] = set()  # every notebook runs in the default test run
 CELL_TIMEOUT_S = 900
+# nbclient's defaults (60 s to start a kernel, 4 s for a cell's last outputs) are short for a 2-core machine
+# that other heavy processes load: the imports alone can take minutes there
+STARTUP_TIMEOUT_S = 600
+IOPUB_TIMEOUT_S = 60
+
+# Each kernel's peak resident memory (VmHWM, MiB) at the tiny size, measured from a cold compilation cache
+# on 2026-12-24 (docs/development.md); the test fails past PEAK_RSS_HEADROOM times it, so a notebook whose
+# memory grows is noticed before it makes a loaded machine kill its kernel.
+PEAK_RSS_MIB = {
+    "00_quickstart": 1053,
+    "01_costs_and_tasks": 934,
+    "02_optimizers": 1211,
+    "03_roadmaps": 1232,
+    "04_bimanual_and_beyond": 1401,
+    "05_your_robot": 1397,  # 1662 before it let the humanoid's compiled programs go (jax.clear_caches())
+    "06_scaling": 980,
+}
+PEAK_RSS_HEADROOM = 1.5
+
+# Run in each kernel after its claims: where ngik_jax came from (this checkout) and the kernel's peak memory.
+# (VmHWM, not getrusage's ru_maxrss: on Linux that counts the pytest process the kernel was started from)
+REPORT = """
+import os as _os, re as _re, resource as _resource, sys as _sys, ngik_jax as _nj
+if _os.path.exists("/proc/self/status"):
+    _peak = int(_re.search(r"VmHWM:\\s+(\\d+) kB", open("/proc/self/status").read())[1]) / 2**10
+else:
+    _peak = _resource.getrusage(_resource.RUSAGE_SELF).ru_maxrss / (2**20 if _sys.platform == "darwin" else 2**10)
+print(f"NGIK_KERNEL_REPORT {_peak:.0f} {_nj.__file__}")
+"""
 
 # What each notebook claims, checked in its kernel after its last cell (at the tiny size).
 CLAIMS = {
@@ -133,20 +172,109 @@ def kernel_env(tmp_path_factory):
         yield out
 
 
-@pytest.mark.parametrize("path", [_param(p) for p in NOTEBOOKS])
-def test_notebook_runs_at_the_tiny_size_and_does_what_it_says(path, kernel_env):
+class _KernelWatch:
+    """One notebook run's kernel process: how it ended and, sampled each second (Linux), its resident memory
+    and the machine's available memory, for the message when it dies ("Kernel died" says nothing else)."""
+
+    def __init__(self, client):
+        self.process = None
+        self.rss_mib = self.peak_mib = 0.0
+        self.available_mib: float | None = None  # the least seen
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        client.on_notebook_start = lambda notebook: self._start(client)  # nbclient's hook: the kernel is up
+
+    def _start(self, client) -> None:
+        self.process = getattr(client.km.provisioner, "process", None)
+        if self.process is not None and os.path.exists(f"/proc/{self.process.pid}/status"):
+            self._thread = threading.Thread(target=self._sample, args=(self.process.pid,), daemon=True)
+            self._thread.start()
+
+    def _sample(self, pid: int) -> None:
+        while not self._stop.wait(1.0):
+            try:
+                status, meminfo = Path(f"/proc/{pid}/status").read_text(), Path("/proc/meminfo").read_text()
+            except OSError:
+                return
+            rss, hwm = (re.search(rf"{k}:\s+(\d+) kB", status) for k in ("VmRSS", "VmHWM"))
+            avail = re.search(r"MemAvailable:\s+(\d+) kB", meminfo)
+            if rss and hwm:
+                self.rss_mib, self.peak_mib = int(rss[1]) / 1024, int(hwm[1]) / 1024
+            if avail:
+                a = int(avail[1]) / 1024
+                self.available_mib = a if self.available_mib is None else min(self.available_mib, a)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+    def returncode(self) -> int | None:
+        return None if self.process is None else self.process.poll()
+
+    def killed(self) -> bool:
+        """Killed by SIGKILL or SIGTERM: from outside (the OOM killer of a loaded machine, a kill), not a crash."""
+        return self.returncode() in (-signal.SIGKILL, -signal.SIGTERM)
+
+    def describe(self) -> str:
+        rc = self.returncode()
+        how = (
+            "its exit status is unknown"
+            if rc is None
+            else f"killed by {signal.Signals(-rc).name}"
+            if rc < 0
+            else f"exit status {rc}"
+        )
+        seen = f"; last seen at {self.rss_mib:.0f} MiB resident (peak {self.peak_mib:.0f} MiB)" if self.peak_mib else ""
+        free = f", the machine's available memory down to {self.available_mib:.0f} MiB" if self.available_mib else ""
+        return how + seen + free
+
+
+def _execute(path: Path, kernel_env: Path, claims: str | None = None):
+    """Run a fresh copy of the notebook (its cells, its CLAIMS, REPORT) in a new kernel.
+
+    Returns the executed copy, the kernel's watch, and None or, if the kernel died, what the watch saw.
+    """
     book = nbformat.read(str(path), as_version=4)
-    book.cells.append(nbformat.v4.new_code_cell(CLAIMS[path.stem].strip()))  # this run's copy only
+    book.cells.append(nbformat.v4.new_code_cell(CLAIMS[path.stem].strip() if claims is None else claims))
+    book.cells.append(nbformat.v4.new_code_cell(REPORT.strip()))  # this run's copy only
     client = nbclient.NotebookClient(
-        book, timeout=CELL_TIMEOUT_S, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+        book,
+        timeout=CELL_TIMEOUT_S,
+        startup_timeout=STARTUP_TIMEOUT_S,
+        iopub_timeout=IOPUB_TIMEOUT_S,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(path.parent)}},
     )
-    t0, cpu0 = time.perf_counter(), _children_cpu_s()
+    watch = _KernelWatch(client)
     try:
         client.execute()
+    except nbclient.exceptions.DeadKernelError:
+        watch.stop()
+        if getattr(client, "_async_cleanup_kernel_future", None) is not None:
+            # nbclient's SIGINT/SIGTERM handler shut the kernel down: this test run was interrupted (Ctrl-C)
+            raise KeyboardInterrupt(f"{path.name}: interrupted") from None
+        cells = f"code cell {client.code_cells_executed} of {sum(c.cell_type == 'code' for c in book.cells)}"
+        return book, watch, f"{path.name}: the kernel died in {cells} ({watch.describe()})"
     except nbclient.exceptions.CellExecutionError as exc:
         pytest.fail(f"{path.name}: a cell failed\n{exc}", pytrace=False)
     finally:  # the executed copy, outputs and all, next to its pictures (for a look after a failure)
+        watch.stop()
         nbformat.write(book, str(kernel_env / f"{path.stem}.executed.ipynb"))
+    return book, watch, None
+
+
+@pytest.mark.parametrize("path", [_param(p) for p in NOTEBOOKS])
+def test_notebook_runs_at_the_tiny_size_and_does_what_it_says(path, kernel_env):
+    t0, cpu0 = time.perf_counter(), _children_cpu_s()
+    book, watch, died = _execute(path, kernel_env)
+    if died and watch.killed():
+        # killed from outside: on a machine that other heavy processes load, its OOM killer (or someone's kill)
+        # may pick the kernel; one more run tells that from a notebook that itself grows past the memory
+        warnings.warn(f"{died}: running it once more", stacklevel=1)
+        book, watch, died = _execute(path, kernel_env)
+    if died:
+        pytest.fail(died, pytrace=False)
     elapsed, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
     images = sum(
         1
@@ -156,6 +284,34 @@ def test_notebook_runs_at_the_tiny_size_and_does_what_it_says(path, kernel_env):
         if "image/png" in o.get("data", {}) or "image/gif" in o.get("data", {})
     )
     assert images >= 1, f"{path.name} showed no picture"
+    report = re.search(r"NGIK_KERNEL_REPORT (\d+) (.+)", "".join(o.get("text", "") for o in book.cells[-1].outputs))
+    assert report, f"{path.name}: the kernel's report is missing: {book.cells[-1].outputs}"
+    peak, origin = int(report[1]), Path(report[2].strip()).resolve()
+    assert origin.is_relative_to(ROOT / "ngik_jax"), f"the kernel imported ngik_jax from {origin}, not from {ROOT}"
     # the kernel's CPU time is what the wall time would be on a quiet machine (compiles are single-threaded)
-    print(f"{path.name}: {elapsed:.0f} s wall, {cpu:.0f} s CPU in the kernel, {images} pictures")
+    print(f"{path.name}: {elapsed:.0f} s wall, {cpu:.0f} s CPU in the kernel, peak {peak} MiB, {images} pictures")
+    bound = PEAK_RSS_HEADROOM * PEAK_RSS_MIB[path.stem]
+    assert peak <= bound, (
+        f"{path.name}: the kernel's peak resident memory {peak} MiB is over {bound:.0f} MiB "
+        f"({PEAK_RSS_HEADROOM} x the {PEAK_RSS_MIB[path.stem]} MiB measured): what grew? (docs/development.md)"
+    )
     assert (kernel_env / path.stem).is_dir()
+
+
+def test_a_kernel_that_dies_is_named_with_its_signal_and_memory(kernel_env, tmp_path):
+    """Issue 26: a loaded machine lost notebook 05's kernel, and nbclient said only "Kernel died"."""
+    book = nbformat.v4.new_notebook()
+    book.cells = [
+        nbformat.v4.new_code_cell("import os, signal, time\nx = bytearray(64 * 2**20)  # 64 MiB resident"),
+        nbformat.v4.new_code_cell("time.sleep(2.5)\nos.kill(os.getpid(), signal.SIGKILL)"),
+    ]
+    path = tmp_path / "dies.ipynb"
+    nbformat.write(book, str(path))
+    _, watch, died = _execute(path, kernel_env, claims="")
+    assert watch.killed() and died, died
+    assert re.fullmatch(
+        r"dies.ipynb: the kernel died in code cell 2 of 4 \(killed by SIGKILL; last seen at \d+ MiB resident "
+        r"\(peak \d+ MiB\), the machine's available memory down to \d+ MiB\)",
+        died,
+    ), died
+    assert watch.peak_mib >= 64
