@@ -264,17 +264,23 @@ def _execute(path: Path, kernel_env: Path, claims: str | None = None):
     return book, watch, None
 
 
+def _run(path: Path, kernel_env: Path, claims: str | None = None):
+    """:func:`_execute`, once more if the kernel was killed from outside: on a machine that other heavy processes
+    load, its OOM killer (or someone's kill) may pick the kernel; a second run tells that from a notebook that
+    itself grows past the memory. The executed copy; a kernel that died (twice) fails the test."""
+    book, watch, died = _execute(path, kernel_env, claims)
+    if died and watch.killed():
+        warnings.warn(f"{died}: running it once more", stacklevel=2)
+        book, watch, died = _execute(path, kernel_env, claims)
+    if died:
+        pytest.fail(died, pytrace=False)
+    return book
+
+
 @pytest.mark.parametrize("path", [_param(p) for p in NOTEBOOKS])
 def test_notebook_runs_at_the_tiny_size_and_does_what_it_says(path, kernel_env):
     t0, cpu0 = time.perf_counter(), _children_cpu_s()
-    book, watch, died = _execute(path, kernel_env)
-    if died and watch.killed():
-        # killed from outside: on a machine that other heavy processes load, its OOM killer (or someone's kill)
-        # may pick the kernel; one more run tells that from a notebook that itself grows past the memory
-        warnings.warn(f"{died}: running it once more", stacklevel=1)
-        book, watch, died = _execute(path, kernel_env)
-    if died:
-        pytest.fail(died, pytrace=False)
+    book = _run(path, kernel_env)
     elapsed, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
     images = sum(
         1
@@ -315,3 +321,24 @@ def test_a_kernel_that_dies_is_named_with_its_signal_and_memory(kernel_env, tmp_
         died,
     ), died
     assert watch.peak_mib >= 64
+
+
+def test_a_kernel_killed_from_outside_runs_once_more(kernel_env, tmp_path):
+    """A kernel killed (SIGKILL: the OOM killer) runs once more, with a warning; one that crashes does not."""
+    mark = tmp_path / "killed_once"
+    book = nbformat.v4.new_notebook()
+    book.cells = [
+        nbformat.v4.new_code_cell(
+            f"import os, pathlib, signal\nmark = pathlib.Path({str(mark)!r})\n"
+            "if not mark.exists():\n    mark.touch()\n    os.kill(os.getpid(), signal.SIGKILL)"
+        )
+    ]
+    path = tmp_path / "once.ipynb"
+    nbformat.write(book, str(path))
+    with pytest.warns(UserWarning, match=r"once.ipynb: the kernel died .*killed by SIGKILL.*: running it once more"):
+        done = _run(path, kernel_env, claims="assert mark.exists()")
+    assert "NGIK_KERNEL_REPORT" in "".join(o.get("text", "") for o in done.cells[-1].outputs)
+    book.cells[0].source = "import os, signal\nos.kill(os.getpid(), signal.SIGSEGV)"  # a crash: no second run
+    nbformat.write(book, str(path))
+    with pytest.raises(pytest.fail.Exception, match=r"killed by SIGSEGV"):
+        _run(path, kernel_env, claims="")
