@@ -293,9 +293,9 @@ def run_cmaes(task: Task, budget: int, max_problems: int) -> dict:
 
     solver = _solver(task, POPSIZE)
     probs = _problems(task, solver)
-    objective = jax.jit(jax.vmap(lambda X, p: solver._objective_with_terms(X, p)[1]))
+    objective = jax.jit(jax.vmap(lambda X, p: solver.objective_with_terms(X, p)[1]))
     robot, P = task.robot, task.size
-    lo, hi = np.asarray(solver._lower, float), np.asarray(solver._upper, float)
+    lo, hi = np.asarray(solver.lower, float), np.asarray(solver.upper, float)
     off = {
         "tolfun": 0,
         "tolfunhist": 0,

@@ -63,7 +63,7 @@ def throughput(robot, cost, k: int, batch: int, repeats: int) -> dict:
     Q = robot.random_postures(np.random.default_rng(0), batch).astype(np.float32)
     n = place.padded(batch)
     Qd, prob = place.put(Q, batch), place.replicate(solver.problem())
-    fn = solver._eval  # the jitted, vmapped evaluation that Solver.evaluate runs
+    fn = solver.batch_evaluation  # the jitted, vmapped evaluation that Solver.evaluate runs
     t = time.perf_counter()
     jax.block_until_ready(fn(Qd, prob))
     first = time.perf_counter() - t

@@ -49,6 +49,7 @@ __all__ = [
     "Term",
     "Cost",
     "CostValue",
+    "finite_as",
     "term",
     "compose",
     "home_posture",
@@ -127,7 +128,7 @@ class CostValue(NamedTuple):
     feasible: jax.Array
 
 
-def _finite_as(a: Any, dtype: Any) -> bool:
+def finite_as(a: Any, dtype: Any) -> bool:
     """``a`` is numeric (not strings: ``"10"`` is no number) and stays finite once cast to ``dtype``
     (float32 overflows at 3.4e38)."""
     try:
@@ -142,6 +143,9 @@ def _finite_as(a: Any, dtype: Any) -> bool:
     if np.issubdtype(dtype, np.floating):
         return bool(np.all(np.abs(x) <= np.finfo(dtype).max))
     return True
+
+
+_finite_as = finite_as  # the old private name
 
 
 def _weight(value: Any, name: str) -> float:
@@ -395,7 +399,7 @@ class Cost:
             for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(out[name])):
                 if np.shape(a) != np.shape(b):
                     raise ShapeError(f"parameter of term {name!r} must have shape {np.shape(b)}, got {np.shape(a)}")
-                if not _finite_as(a, np.asarray(b).dtype):
+                if not finite_as(a, np.asarray(b).dtype):
                     raise InvalidParameterError(
                         f"parameter of term {name!r} contains NaN or inf "
                         f"(or values beyond its {np.asarray(b).dtype} range)"
@@ -621,7 +625,7 @@ def joint_inequalities(
         raise ShapeError(
             f"joint_inequalities A must have shape (rows, {len(idx)}) for {len(idx)} motors, got {A.shape}"
         )
-    if not _finite_as(A, np.float32):
+    if not finite_as(A, np.float32):
         raise InvalidParameterError("joint_inequalities A must be finite")
     r = A.shape[0]
 

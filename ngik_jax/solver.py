@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ngik_jax import checks
-from ngik_jax.costs import Cost, _finite_as
+from ngik_jax.costs import Cost, finite_as
 from ngik_jax.errors import InvalidParameterError, ShapeError, unknown_name
 from ngik_jax.kinematics import evaluation_bytes, forward
 from ngik_jax.optimizers import (
@@ -37,7 +37,7 @@ from ngik_jax.optimizers import (
     minimize,
     stop_reason_name,
 )
-from ngik_jax.optimizers.driver import _MAX_EVALS
+from ngik_jax.optimizers.driver import MAX_EVALS
 from ngik_jax.optimizers.refine import Refine
 from ngik_jax.optimizers.xnes import default_learning_rate
 from ngik_jax.polish import CLEARANCE_ACTIVE, PolishResult, polish, polish_settings, worst_case_evals
@@ -251,7 +251,7 @@ class Solver:
         self.history_terms = checks.check_bool(history_terms, "history_terms")
         if popsize is not None:
             popsize = checks.check_int(popsize, "popsize", minimum=1)
-        max_evals = checks.check_int(max_evals, "max_evals", minimum=1, maximum=_MAX_EVALS)  # int32 counters
+        max_evals = checks.check_int(max_evals, "max_evals", minimum=1, maximum=MAX_EVALS)  # int32 counters
         if patience_evals is not None:
             patience_evals = checks.check_int(patience_evals, "patience_evals", minimum=1)
         sigma_tol = checks.check_float(sigma_tol, "sigma_tol", minimum=0.0, float32=True)
@@ -316,7 +316,9 @@ class Solver:
         lo, hi = robot.lower.astype(np.float32), robot.upper.astype(np.float32)
         lo = np.where(lo < robot.lower, np.nextafter(lo, np.float32(np.inf)), lo)
         hi = np.where(hi > robot.upper, np.nextafter(hi, np.float32(-np.inf)), hi)
-        self._lower, self._upper = jnp.asarray(lo), jnp.asarray(hi)
+        #: (n_motors,) float32 motor limits of the search, rounded inwards from the robot's float64 ones
+        self.lower, self.upper = jnp.asarray(lo), jnp.asarray(hi)
+        self._lower, self._upper = self.lower, self.upper
         self.placement = BatchPlacement(devices)
         self._one = jax.jit(self._solve_one)
         self._many = jax.jit(jax.vmap(self._solve_one, in_axes=(0, 0, 0, None)))
@@ -333,10 +335,18 @@ class Solver:
         """Total costs of a population ``X`` (pop, n_motors) for one problem (JAX)."""
         return self._objective_with_terms(X, problem)[0]
 
-    def _objective_with_terms(self, X, problem: Problem):
-        """``(totals (pop,), CostValue of each member)``: the optimizer's objective with the terms as aux."""
+    def objective_with_terms(self, X, problem: Problem):
+        """``(totals (pop,), CostValue of each member)``: the optimizer's objective with the terms as aux (JAX)."""
         value = jax.vmap(lambda q: self._evaluate(q, problem))(X)
         return value.total, value
+
+    _objective_with_terms = objective_with_terms  # the name the solve loop calls
+
+    @property
+    def batch_evaluation(self):
+        """The jitted ``(Q (B, n_motors), problem) -> CostValue`` that :meth:`evaluate` runs on
+        device arrays, without its host-side checks, chunking and placement (for timing it)."""
+        return self._eval
 
     def _smooth_of(self, value):
         """(n,) the differentiable terms' weighted sum of a batched CostValue (the refinement's objective)."""
@@ -695,7 +705,7 @@ class Solver:
                 raise ShapeError(
                     f"{name}: a leaf of shape {np.shape(a)} where {type(default).__name__} has {np.shape(b)}"
                 )
-            if not checks.is_traced(a) and not _finite_as(a, np.asarray(b).dtype):
+            if not checks.is_traced(a) and not finite_as(a, np.asarray(b).dtype):
                 raise InvalidParameterError(f"{name} holds a NaN, infinite or non-numeric value")
         return params
 
@@ -727,7 +737,7 @@ class Solver:
                         raise ShapeError(f"{name}.{field}[{term!r}] must have shape {want}, got {np.shape(a)}")
                     if checks.is_traced(a):
                         continue
-                    if not _finite_as(a, np.asarray(b).dtype):
+                    if not finite_as(a, np.asarray(b).dtype):
                         raise InvalidParameterError(
                             f"{name}.{field}[{term!r}] holds NaN, infinite or non-numeric "
                             f"values (or values beyond {np.asarray(b).dtype})"

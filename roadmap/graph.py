@@ -225,6 +225,39 @@ class Roadmap:
         self._edge_chunks: list[np.ndarray] = []
         self._length_chunks: list[np.ndarray] = []
 
+    @classmethod
+    def from_checked(
+        cls,
+        meta: RoadmapMeta,
+        *,
+        postures: np.ndarray,
+        tasks: Sequence[np.ndarray],
+        costs: np.ndarray,
+        maps: Sequence[str],
+        successes: np.ndarray,
+        trials: np.ndarray,
+        edges: np.ndarray,
+        edge_lengths: np.ndarray | None = None,
+    ) -> Roadmap:
+        """A roadmap of nodes and edges whose values are already checked (as
+        :func:`roadmap.io.load` checks a file's, by the rules of
+        ``docs/roadmap_format.md``); nothing is checked again here.
+
+        Args:
+          meta: the metadata (its ``maps`` become the roadmap's maps).
+          postures: (N, n) postures; tasks: N task vectors, (m_i,) each, in
+            their node's map's dimension; costs, successes, trials: (N,).
+          maps: (N,) each node's map name.
+          edges: (E, 2) node id pairs, none repeated; edge_lengths: (E,)
+            their joint-space lengths (None: computed).
+        """
+        rm = cls(meta.motor_names, model_name=meta.model_name, model_hash=meta.model_hash, info=meta.info)
+        rm.meta.maps = meta.maps
+        if len(maps):
+            rm._append(postures, tasks, costs, list(maps), successes, trials)
+        rm._add_edges(edges, edge_lengths)
+        return rm
+
     # ----------------------------------------------------------- properties
     @property
     def graph(self) -> nx.Graph:
@@ -462,7 +495,12 @@ class Roadmap:
         self._touch()
         return np.arange(start, start + q.shape[0], dtype=np.int64)
 
-    def _node_id(self, node: Any) -> int:
+    def node_id(self, node: Any) -> int:
+        """``node`` as a node id of this roadmap (an int in ``0..len - 1``).
+
+        Raises:
+          UnknownNameError: not an int (bools are refused), or no node of the roadmap.
+        """
         if isinstance(node, bool) or not isinstance(node, numbers.Integral):
             raise UnknownNameError(f"node ids are ints, got {node!r}")
         if not 0 <= int(node) < len(self):
@@ -480,9 +518,38 @@ class Roadmap:
           node: the node id.
           success: whether the attempt added a node.
         """
-        attrs = self._graph.nodes[self._node_id(node)]
+        attrs = self._graph.nodes[self.node_id(node)]
         attrs["trials"] += 1
         attrs["successes"] += int(bool(success))
+
+    def task_point(self, node: int) -> np.ndarray:
+        """The task vector of one node, (m,) float64 in its map's task space (read only).
+
+        Example:
+          >>> rm = Roadmap(["j0"])
+          >>> rm.add_map("line", task_dim=1)
+          >>> rm.task_point(rm.add_node([0.5], [2.0], 0.1)).tolist()
+          [2.0]
+        """
+        return self._t[self.node_id(node)]
+
+    def task_points(self, nodes: Iterable[int]) -> np.ndarray:
+        """The task vectors of nodes, (k, m) float64 (a fresh array), in the order given.
+
+        Raises:
+          UnknownNameError: an unknown node id.
+          ShapeError: the nodes' maps have task spaces of different dimensions.
+        """
+        ids = [
+            self.node_id(n)
+            for n in np.asarray(list(nodes) if not isinstance(nodes, np.ndarray) else nodes).ravel().tolist()
+        ]
+        dims = {len(self._t[i]) for i in ids}
+        if len(dims) > 1:
+            raise ShapeError(f"the nodes' task spaces differ in dimension ({sorted(dims)}): ask one map's nodes")
+        if not ids:
+            return np.zeros((0, 0), np.float64)
+        return np.array([self._t[i] for i in ids], np.float64)
 
     # ---------------------------------------------------------------- arrays
     @property
@@ -705,7 +772,7 @@ class Roadmap:
           UnknownNameError: unknown node id.
           InvalidParameterError: a == b.
         """
-        a, b = self._node_id(a), self._node_id(b)
+        a, b = self.node_id(a), self.node_id(b)
         if a == b:
             raise InvalidParameterError(f"self-loop on node {a}")
         if not self._graph.has_edge(a, b):
@@ -843,7 +910,7 @@ class Roadmap:
     def _query_ids(self, nodes, scope, map) -> np.ndarray:
         if nodes is None:
             return np.arange(len(self), dtype=np.int64) if scope is None else scope
-        ids = np.array([self._node_id(n) for n in nodes], np.int64)
+        ids = np.array([self.node_id(n) for n in nodes], np.int64)
         if map is not None and not np.all(np.isin(ids, scope)):
             raise InvalidParameterError(f"some of the nodes are not in map {map!r}")
         return ids
@@ -999,7 +1066,7 @@ class Roadmap:
         Returns:
           The new roadmap.
         """
-        keep = np.array(sorted({self._node_id(n) for n in nodes}), np.int64)
+        keep = np.array(sorted({self.node_id(n) for n in nodes}), np.int64)
         out = Roadmap(
             self.meta.motor_names,
             model_name=self.meta.model_name,

@@ -73,8 +73,8 @@ from .io import (
     save_checkpoint,
 )
 from .predict import extrapolate_postures, free_spots, lattice_targets
-from .settings import _STOP_FIELDS, MAX_NEIGHBOURS, GrowSettings, GrowStats
-from .spec import _BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
+from .settings import MAX_NEIGHBOURS, STOP_FIELDS, GrowSettings, GrowStats
+from .spec import BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
 from .validate import check_model
 
 __all__ = [
@@ -249,9 +249,9 @@ class Grower:
           The new :class:`Grower` (a resumed build may use it: stop rules are
           not part of the checkpoint's fingerprint).
         """
-        bad = sorted(set(stops) - set(_STOP_FIELDS))
+        bad = sorted(set(stops) - set(STOP_FIELDS))
         if bad:
-            raise InvalidParameterError(f"only the stop rules {list(_STOP_FIELDS)} can be changed, not {bad}")
+            raise InvalidParameterError(f"only the stop rules {list(STOP_FIELDS)} can be changed, not {bad}")
         other = copy.copy(self)
         other.settings = dataclasses.replace(self.settings, **stops)
         return other
@@ -332,10 +332,9 @@ class Grower:
             starts = select_starts(pool, roadmap.successes[pool], roadmap.trials[pool], P, rng)
             Q_all = roadmap.postures
             Q0 = Q_all[starts]
-            task_of = lambda i: roadmap.graph.nodes[int(i)]["t"]
-            T_start = np.asarray([task_of(i) for i in starts])
+            T_start = roadmap.task_points(starts)
             nb, _ = roadmap.nearest_task(T_start, slots, map=spec.name)
-            T_nb[:, : nb.shape[1]] = np.asarray([task_of(i) for i in nb.ravel()]).reshape(P, -1, m)
+            T_nb[:, : nb.shape[1]] = roadmap.task_points(nb.ravel()).reshape(P, -1, m)
             real[:, : nb.shape[1]] = 1.0
             kk = min(k, nb.shape[1])
             Q_nb[:, :kk], smooth[:, :kk] = Q_all[nb[:, :kk]], 1.0
@@ -360,7 +359,7 @@ class Grower:
         first = (np.arange(slots) < k)[None]
         # the term's box lies a little inside the map's: a converged solve whose optimum is pulled
         # outside (towards home) stops just inside the bounds, not just beyond them
-        inset = np.minimum(_BOX_INSET * spec.spacing, 0.25 * (spec.upper - spec.lower))
+        inset = np.minimum(BOX_INSET * spec.spacing, 0.25 * (spec.upper - spec.lower))
         build = [
             map_building_params(
                 T_nb[i],

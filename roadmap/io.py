@@ -411,9 +411,7 @@ def roadmap_to_state(roadmap: Roadmap) -> dict[str, Any]:
     """
     if not isinstance(roadmap, Roadmap):
         raise InvalidParameterError(f"expected a roadmap.Roadmap, got {type(roadmap).__name__}")
-    g = roadmap.graph
-    n = len(roadmap)
-    tasks = [g.nodes[i]["t"] for i in range(n)]
+    tasks = [roadmap.task_point(i) for i in range(len(roadmap))]
     state = {
         "meta": roadmap.meta.to_json(),
         "postures": np.array(roadmap.postures),
@@ -654,17 +652,21 @@ def _check_edges(a: dict[str, np.ndarray], n_nodes: int) -> None:
 
 
 def _build(meta: RoadmapMeta, a: dict[str, np.ndarray]) -> Roadmap:
-    rm = Roadmap(meta.motor_names, model_name=meta.model_name, model_hash=meta.model_hash, info=meta.info)
-    rm.meta.maps = meta.maps
     names = list(meta.maps)
     dims = np.array([d["task_dim"] for d in meta.maps.values()], np.int64)
     mid = a["map_ids"]
-    if len(mid):
-        offsets = np.concatenate([[0], np.cumsum(dims[mid])])
-        rows = [a["tasks"][offsets[i] : offsets[i + 1]] for i in range(len(mid))]
-        rm._append(a["postures"], rows, a["costs"], [names[i] for i in mid], a["successes"], a["trials"])
-    rm._add_edges(a["edges"], a["edge_lengths"])
-    return rm
+    offsets = np.concatenate([[0], np.cumsum(dims[mid])]) if len(mid) else np.zeros(1, np.int64)
+    return Roadmap.from_checked(
+        meta,
+        postures=a["postures"],
+        tasks=[a["tasks"][offsets[i] : offsets[i + 1]] for i in range(len(mid))],
+        costs=a["costs"],
+        maps=[names[i] for i in mid],
+        successes=a["successes"],
+        trials=a["trials"],
+        edges=a["edges"],
+        edge_lengths=a["edge_lengths"],
+    )
 
 
 def _is_int(x: Any) -> bool:

@@ -309,7 +309,7 @@ class Planner:
             ids, d = rm.nearest_task(t, 1, map)
             return _Goal(rm.postures[ids[0]], int(ids[0]), float(d[0]), t, map)
         if isinstance(goal, numbers.Integral) and not isinstance(goal, bool):
-            node = rm._node_id(goal)
+            node = rm.node_id(goal)
             return _Goal(rm.postures[node], node, None)
         if isinstance(goal, bool):
             raise UnknownNameError(f"node ids are ints, got {goal!r}")

@@ -16,17 +16,19 @@ from typing import Any
 
 from ngik_jax import checks
 from ngik_jax.errors import InvalidParameterError
-from ngik_jax.optimizers.driver import _MAX_EVALS
+from ngik_jax.optimizers import MAX_EVALS
 
 from .validate import MAX_COUNT
 
-__all__ = ["MAX_NEIGHBOURS", "GrowSettings", "GrowStats"]
+__all__ = ["MAX_NEIGHBOURS", "STOP_FIELDS", "GrowSettings", "GrowStats"]
 
 MAX_NEIGHBOURS = 4096
 """Most neighbours a setting may ask for (``k``, ``k_repel``, ``connect_k``):
 every solve of a round carries ``k + k_repel`` neighbour slots, and every
 node's edge search ``connect_k`` candidates."""
-_STOP_FIELDS = ("target_coverage", "max_nodes", "max_rounds", "patience_rounds", "time_budget_s")
+STOP_FIELDS = ("target_coverage", "max_nodes", "max_rounds", "patience_rounds", "time_budget_s")
+"""The stop rules of :class:`GrowSettings` (:meth:`Grower.with_stops <roadmap.grower.Grower.with_stops>` changes them)."""
+_STOP_FIELDS = STOP_FIELDS  # the old private name
 _EDGE_FIELDS = ("connect_k", "connect_radius", "connect_max_length", "edge_step")
 
 
@@ -164,8 +166,8 @@ class GrowSettings:
                 keep(what, c.check_int(v, f"{what} (None or an integer)", minimum=low, maximum=high))
         if self.patience_rounds > 2**31 - 1:  # the checkpoint's counters
             raise InvalidParameterError(f"patience_rounds must be <= 2**31 - 1, got {self.patience_rounds}")
-        if self.max_evals > _MAX_EVALS:
-            raise InvalidParameterError(f"max_evals must be <= {_MAX_EVALS} (int32 counters), got {self.max_evals}")
+        if self.max_evals > MAX_EVALS:
+            raise InvalidParameterError(f"max_evals must be <= {MAX_EVALS} (int32 counters), got {self.max_evals}")
         if self.max_nodes > MAX_COUNT:
             raise InvalidParameterError(f"max_nodes must be <= 2**53, got {self.max_nodes}")
         c.check_choice(self.polish, "polish", ("none", "lbfgs", "adam", "newton"))
@@ -210,7 +212,7 @@ class GrowSettings:
 
     def fingerprint(self) -> str:
         """Hash of the settings that shape the grown nodes (not the stop rules, not the edges): resume checks it."""
-        d = {k: v for k, v in dataclasses.asdict(self).items() if k not in _STOP_FIELDS + _EDGE_FIELDS}
+        d = {k: v for k, v in dataclasses.asdict(self).items() if k not in STOP_FIELDS + _EDGE_FIELDS}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -27,6 +27,7 @@ from ngik_jax.world import World
 from .validate import TASK_BOUND
 
 __all__ = [
+    "BOX_INSET",
     "BUILD_TERM",
     "MapSpec",
     "map_building_params",
@@ -36,7 +37,9 @@ __all__ = [
 BUILD_TERM = "map_build"
 """Name of the map-building term in the grower's cost."""
 
-_BOX_INSET = 0.05  # the map-building term's box is the map's, this many spacings inside
+BOX_INSET = 0.05
+"""The map-building term's box is the map's, this many spacings inside."""
+_BOX_INSET = BOX_INSET  # the old private name
 _BOX_WEIGHT = 100.0  # the map-building term's stay-in-the-box part: (0.1 d outside) ~ (d off the spacing)
 
 

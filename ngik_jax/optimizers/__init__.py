@@ -31,6 +31,7 @@ from ngik_jax.optimizers.base import (
     update_best,
 )
 from ngik_jax.optimizers.driver import (
+    MAX_EVALS,
     STOP_MAX_EVALS,
     STOP_PATIENCE,
     STOP_REASONS,
@@ -70,6 +71,7 @@ __all__ = [
     "NelderMeadState",
     "minimize",
     "MinimizeResult",
+    "MAX_EVALS",
     "STOP_REASONS",
     "STOP_RUNNING",
     "STOP_MAX_EVALS",

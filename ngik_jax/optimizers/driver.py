@@ -35,6 +35,7 @@ from ngik_jax.optimizers.base import Optimizer, Params, sanitize_costs
 from ngik_jax.optimizers.refine import Refine
 
 __all__ = [
+    "MAX_EVALS",
     "MinimizeResult",
     "minimize",
     "STOP_REASONS",
@@ -61,7 +62,9 @@ STOP_REASONS: dict[int, str] = {
 }
 
 
-_MAX_EVALS = 2**31 - 2**21  # the counters are int32; room for one more generation
+MAX_EVALS = 2**31 - 2**21
+"""Most evaluations one run may be given (the counters are int32; room for one more generation)."""
+_MAX_EVALS = MAX_EVALS  # the old private name
 _MAX_HISTORY = 65_536  # default history slots at most (the last slot then holds the final value)
 
 
@@ -569,8 +572,8 @@ def minimize(
         )
     _check_limits(lower, upper, d)
     max_evals = check_int(max_evals, "max_evals", minimum=pop)
-    if max_evals > _MAX_EVALS:
-        raise InvalidParameterError(f"max_evals must be <= {_MAX_EVALS} (int32 counters), got {max_evals}")
+    if max_evals > MAX_EVALS:
+        raise InvalidParameterError(f"max_evals must be <= {MAX_EVALS} (int32 counters), got {max_evals}")
     if patience_evals is not None:
         patience_evals = check_int(patience_evals, "patience_evals", minimum=1)
     horizon = check_int(
