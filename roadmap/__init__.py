@@ -22,6 +22,7 @@ from ngik_jax._lazy import attach as _attach
 
 _SUBMODULES = frozenset(
     {
+        "build",
         "checker",
         "cli",
         "graph",
@@ -44,7 +45,13 @@ _SUBMODULES = frozenset(
 
 # public name -> the module that defines it
 _NAMES = {
+    "BuildHooks": "build",
+    "BuiltMap": "build",
+    "OpenedMap": "build",
+    "build_map": "build",
+    "open_map": "build",
     "EdgeChecker": "checker",
+    "map_checker": "checker",
     "segment_points": "checker",
     "world_key": "checker",
     "CROSS": "graph",
@@ -67,6 +74,9 @@ _NAMES = {
     "save": "io",
     "save_checkpoint": "io",
     "MAPS": "maps",
+    "map_spec": "maps",
+    "far_goals": "planner",
+    "far_nodes": "planner",
     "EdgeCheckFn": "planner",
     "Plan": "planner",
     "Planner": "planner",
@@ -76,6 +86,11 @@ _NAMES = {
     "PlanQuality": "quality",
     "map_quality": "quality",
     "plan_quality": "quality",
+    "map_plan_quality": "quality",
+    "spread_points": "quality",
+    "task_frame_position": "quality",
+    "draw_map": "render",
+    "draw_plan": "render",
     "animate": "render",
     "plot_map": "plot",
     "render_postures": "render",
@@ -89,7 +104,8 @@ __getattr__, __dir__ = _attach("roadmap", _NAMES, _SUBMODULES)
 
 if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from . import maps, render
-    from .checker import EdgeChecker, segment_points, world_key
+    from .build import BuildHooks, BuiltMap, OpenedMap, build_map, open_map
+    from .checker import EdgeChecker, map_checker, segment_points, world_key
     from .graph import CROSS, SCHEMA_VERSION, EdgeOk, Roadmap, RoadmapMeta
     from .grower import Grower, grow
     from .io import (
@@ -102,11 +118,19 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         save,
         save_checkpoint,
     )
-    from .maps import MAPS
-    from .planner import EdgeCheckFn, Plan, Planner, PlanStats
+    from .maps import MAPS, map_spec
+    from .planner import EdgeCheckFn, Plan, Planner, PlanStats, far_goals, far_nodes
     from .plot import plot_map
-    from .quality import MapQuality, PlanQuality, map_quality, plan_quality
-    from .render import animate, render_postures
+    from .quality import (
+        MapQuality,
+        PlanQuality,
+        map_plan_quality,
+        map_quality,
+        plan_quality,
+        spread_points,
+        task_frame_position,
+    )
+    from .render import animate, draw_map, draw_plan, render_postures
     from .settings import GrowSettings, GrowStats
     from .spec import MapSpec, map_building_term
     from .trajectory import densify, time_parameterize
@@ -117,6 +141,8 @@ __all__ = [
     "CROSS",
     "MAPS",
     "SCHEMA_VERSION",
+    "BuildHooks",
+    "BuiltMap",
     "EdgeCheckFn",
     "EdgeChecker",
     "EdgeOk",
@@ -125,6 +151,7 @@ __all__ = [
     "Grower",
     "MapQuality",
     "MapSpec",
+    "OpenedMap",
     "Plan",
     "PlanQuality",
     "PlanStats",
@@ -132,13 +159,22 @@ __all__ = [
     "Roadmap",
     "RoadmapMeta",
     "animate",
+    "build_map",
     "densify",
+    "draw_map",
+    "draw_plan",
+    "far_goals",
+    "far_nodes",
     "grow",
     "load",
     "load_checkpoint",
     "map_building_term",
+    "map_checker",
+    "map_plan_quality",
     "map_quality",
+    "map_spec",
     "maps",
+    "open_map",
     "output_lock",
     "plan_quality",
     "plot_map",
@@ -149,6 +185,8 @@ __all__ = [
     "save",
     "save_checkpoint",
     "segment_points",
+    "spread_points",
+    "task_frame_position",
     "time_parameterize",
     "world_key",
     "world_key_from_arrays",

@@ -44,7 +44,7 @@ from ngik_jax.world import World, default_world
 
 from .world_keys import world_key_from_arrays
 
-__all__ = ["MAX_CHECK_POINTS", "EdgeChecker", "segment_points", "world_key"]
+__all__ = ["MAX_CHECK_POINTS", "EdgeChecker", "map_checker", "segment_points", "world_key"]
 
 
 def world_key(world: World) -> bytes:
@@ -416,3 +416,23 @@ class EdgeChecker:
                     f"or checker.for_world(world) ({len(self._worlds)} registered)"
                 ) from None
         return self.check(qa, qb, world, progress=progress)
+
+
+def map_checker(robot, spec: Any = None, **kwargs: Any) -> EdgeChecker:
+    """The edge checker of a map: the one constructor the grower
+    (:attr:`Grower.checker <roadmap.grower.Grower.checker>`),
+    :func:`roadmap.build.build_map` and ``trm`` use.
+
+    Args:
+      robot: the :class:`~ngik_jax.Robot` (the spec's, where one is given).
+      spec: the map's :class:`~roadmap.MapSpec` (:meth:`EdgeChecker.for_map`:
+        its hard terms, or the contact pairs), or None where it is unknown (a
+        map file read without its spec): the robot's contact pairs.
+      **kwargs: the checker's other arguments (``max_step``, ``world``,
+        ``point_buckets``, ``devices``...).
+    """
+    if spec is None:
+        return EdgeChecker(robot, **kwargs)
+    if spec.robot is not robot:
+        raise InvalidParameterError("map_checker: the robot must be the spec's robot")
+    return EdgeChecker.for_map(spec, **kwargs)

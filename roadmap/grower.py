@@ -59,7 +59,7 @@ from ngik_jax.optimizers import make_optimizer
 from ngik_jax.solver import Problem, Solver
 from ngik_jax.world import default_world
 
-from .checker import EdgeChecker
+from .checker import EdgeChecker, map_checker
 from .graph import Roadmap
 from .io import (
     check_counter,
@@ -260,8 +260,8 @@ class Grower:
     def checker(self) -> EdgeChecker:
         """The edge checker of the map's hard terms (built on first use)."""
         if "checker" not in self._shared:
-            self._shared["checker"] = EdgeChecker.for_map(
-                self.spec, max_step=self.settings.edge_step, world=self.world, devices=self.devices
+            self._shared["checker"] = map_checker(
+                self.spec.robot, self.spec, max_step=self.settings.edge_step, world=self.world, devices=self.devices
             )
         return self._shared["checker"]
 

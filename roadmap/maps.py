@@ -23,14 +23,16 @@ collision term alone (``check_pairs=False``).
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+import inspect
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
 
 from ngik_jax import costs, tasks
 from ngik_jax.costs import Term, compose
-from ngik_jax.errors import InvalidParameterError
+from ngik_jax.errors import InvalidParameterError, unknown_name
 from ngik_jax.robots import icub, icub_constants
 
 from .spec import MapSpec
@@ -38,6 +40,7 @@ from .spec import MapSpec
 __all__ = [
     "MapSpec",
     "MAPS",
+    "map_spec",
     "clearance",
     "reach",
     "hand_rotation",
@@ -494,3 +497,32 @@ MAPS: dict[str, Callable[..., MapSpec]] = {
     "unscrew": unscrew,
 }
 """Figure 6's maps by name, in the figure's order (a) to (j)."""
+
+
+def map_spec(name: str, map_args: Mapping[str, Any] | None = None) -> MapSpec:
+    """A map by name: one of :data:`MAPS` called with ``map_args``, or a map
+    file (``.toml``, any robot: :func:`roadmap.spec_file.load`, which takes
+    only ``spacing``).
+
+    Args:
+      name: a key of :data:`MAPS`, or a map file's path.
+      map_args: keyword arguments of the map function (a map file: ``spacing``).
+
+    Raises:
+      UnknownNameError: an unknown map (the message lists them).
+      InvalidParameterError: an argument the map function does not take, or a bad map file.
+    """
+    from . import spec_file
+
+    kwargs = dict(map_args or {})
+    if spec_file.is_spec_file(name):  # a map file for any robot (docs/map_files.md)
+        return spec_file.load(name, spacing=kwargs.get("spacing"))
+    if name not in MAPS:
+        raise unknown_name("map", name, MAPS)
+    fn = MAPS[name]
+    accepted = inspect.signature(fn).parameters
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in accepted.values())
+    bad = [k for k in kwargs if k not in accepted and not takes_any]
+    if bad:
+        raise InvalidParameterError(f"map {name!r} has no parameter {bad[0]!r}")
+    return fn(**kwargs)

@@ -53,6 +53,11 @@ __all__ = [
     "Plan",
     "PlanStats",
     "Planner",
+    "check_task_point",
+    "far_goals",
+    "far_nodes",
+    "plan_first",
+    "start_posture",
     "world_key_from_arrays",
 ]
 
@@ -555,3 +560,134 @@ class Planner:
             world_key=world_key,
             stats=stats,
         )
+
+
+def far_nodes(roadmap: Roadmap, map: str, home: Any, count: int = 5) -> tuple[int, np.ndarray]:
+    """The far side of a map from a posture: where a plan across the map goes.
+
+    Args:
+      roadmap: the roadmap.
+      map: the map.
+      home: (n,) the posture to start from (e.g. ``robot.home``).
+      count: how many far nodes.
+
+    Returns:
+      ``(near, far)``: the node of the map's largest connected component
+      nearest to ``home`` (joint space), and up to ``count`` nodes of that
+      component farthest from it in task space, farthest first.
+
+    Raises:
+      PlanningError: the map has fewer than two nodes, or no edges.
+
+    Example:
+      >>> rm = Roadmap(["j0"])
+      >>> rm.add_map("line", task_dim=1)
+      >>> ids = rm.add_nodes([[0.0], [0.1], [0.2]], [[0.0], [1.0], [2.0]], [0.0, 0.0, 0.0])
+      >>> rm.connect_knn(2, lambda qa, qb: np.ones(len(qa), bool))
+      3
+      >>> near, far = far_nodes(rm, "line", [0.0], count=2)
+      >>> near, far.tolist()
+      (0, [2, 1])
+    """
+    count = checks.check_int(count, "count", minimum=1)
+    ids = roadmap.nodes_in_map(map)
+    if len(ids) < 2:
+        raise PlanningError(f"map {map!r} has {len(ids)} node(s): nothing to plan across")
+    comp = np.array(sorted(max(nx.connected_components(roadmap.graph.subgraph(ids.tolist())), key=len)))
+    if len(comp) < 2:
+        raise PlanningError(f"map {map!r} has no edges: its nodes could not be joined")
+    home = as_float_array(home, (roadmap.n_dof,), "home")
+    near = comp[int(np.argmin(np.linalg.norm(roadmap.postures[comp] - home, axis=1)))]
+    dist = np.linalg.norm(roadmap.task_points(comp) - roadmap.task_point(int(near)), axis=1)
+    return int(near), comp[np.argsort(-dist)[:count]]
+
+
+def far_goals(roadmap: Roadmap, map: str, home: Any, count: int = 5) -> np.ndarray:
+    """The task points (k, m) of :func:`far_nodes`' far nodes, farthest first: goals across the map."""
+    return roadmap.task_points(far_nodes(roadmap, map, home, count)[1])
+
+
+def start_posture(roadmap: Roadmap, start: Any, *, map: str, home: Any, what: str = "start") -> np.ndarray:
+    """The posture a plan on a map starts from.
+
+    Args:
+      roadmap: the roadmap.
+      start: ``"home"`` (``home``), a node id (its posture) or a task point of
+        the map (the posture of its nearest node); or any of them as text
+        (``"home"``, ``"12"``, ``"0.3,0.1"``).
+      map: the map.
+      home: (n,) the home posture.
+      what: the argument's name, for messages.
+
+    Returns:
+      (n,) float64 posture.
+
+    Raises:
+      InvalidParameterError: text that is none of them.
+      UnknownNameError: a node id not in the roadmap.
+      ShapeError: a task point of another dimension than the map's.
+    """
+    if isinstance(start, str):  # "home", a node id or comma-separated coordinates, as on a command line
+        text = start.strip()
+        if text == "home":
+            return np.asarray(home, np.float64)
+        try:
+            start = int(text) if text.isdigit() else tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise InvalidParameterError(f"{what} must be 'home', a node id or a task point, got {text!r}") from None
+        if not np.all(np.isfinite(start)):
+            raise InvalidParameterError(f"{what} must be 'home', a node id or a task point, got {text!r}")
+    if isinstance(start, numbers.Integral) and not isinstance(start, bool):
+        if not 0 <= int(start) < len(roadmap):
+            raise UnknownNameError(f"{what} node {int(start)} is not in the roadmap (nodes 0..{len(roadmap) - 1})")
+        return np.asarray(roadmap.postures[int(start)])
+    ids, _ = roadmap.nearest_task(check_task_point(roadmap, map, start, what), 1, map=map)
+    return np.asarray(roadmap.postures[int(ids[0])])
+
+
+def check_task_point(roadmap: Roadmap, map: str, point: Any, what: str = "point") -> np.ndarray:
+    """``point`` as a (m,) float64 point of the map's task space.
+
+    Raises:
+      ShapeError: another number of coordinates than the map's task dimension m.
+    """
+    point = np.asarray(point, np.float64).reshape(-1)
+    m = roadmap.task_dim(map)
+    if len(point) != m:
+        raise ShapeError(f"{what} has {len(point)} coordinates; the map's task space has {m}")
+    return point
+
+
+def plan_first(
+    plan: Callable[[np.ndarray], Plan],
+    goals: Any,
+    *,
+    on_goal: Callable[[np.ndarray], Any] | None = None,
+    on_failure: Callable[[PlanningError], Any] | None = None,
+) -> tuple[Plan, np.ndarray]:
+    """Plan to the first of several task-space goals that a plan reaches (e.g. :func:`far_goals`).
+
+    Args:
+      plan: ``plan(goal) -> Plan``, e.g. ``lambda g: planner.plan(start, g, map=name)``;
+        a :class:`~ngik_jax.PlanningError` means the goal is not reached.
+      goals: (k, m) task points, best first.
+      on_goal: called with each goal before it is tried.
+      on_failure: called with the error of each goal no plan reaches.
+
+    Returns:
+      ``(plan, goal)``.
+
+    Raises:
+      PlanningError: no goal is reached (the last goal's error), or no goals.
+    """
+    failure = PlanningError("no goals to plan to")
+    for goal in np.asarray(goals, np.float64):
+        if on_goal is not None:
+            on_goal(goal)
+        try:
+            return plan(goal), goal
+        except PlanningError as exc:
+            failure = exc
+            if on_failure is not None:
+                on_failure(exc)
+    raise failure

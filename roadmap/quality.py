@@ -36,7 +36,7 @@ This module is pure NumPy and SciPy: it never imports jax.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -47,7 +47,18 @@ from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
 
 from .graph import Roadmap
 
-__all__ = ["LONG_EDGE_SPACINGS", "MapQuality", "PlanQuality", "map_quality", "plan_quality"]
+__all__ = [
+    "LONG_EDGE_SPACINGS",
+    "MapQuality",
+    "PlanQuality",
+    "map_plan_quality",
+    "map_quality",
+    "plan_quality",
+    "plan_report",
+    "spread_points",
+    "task_frame_position",
+    "task_mask",
+]
 
 LONG_EDGE_SPACINGS = 2.5
 """An edge spanning more than this many node spacings in task space is 'long'."""
@@ -363,3 +374,75 @@ def plan_quality(plan: Any, points: Any = None) -> PlanQuality:
         travelled = float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
         ratio = travelled / straight if straight > 0 else float("nan")
     return PlanQuality(nodes=len(plan.nodes), joint_length=length, max_motor_step_deg=step, path_ratio=ratio)
+
+
+def task_frame_position(robot: Any, desc: Mapping[str, Any], q: Any) -> np.ndarray | None:
+    """World position (3,) of a map's task frame at posture ``q`` (host MuJoCo), where
+    the map's task is a world-frame position (``desc["task"]``: kind
+    ``"position"``, no ``relative_to``); None for any other task.
+
+    Args:
+      robot: the map's robot.
+      desc: the map's description (``roadmap.meta.maps[name]``).
+      q: (n,) the posture.
+    """
+    task = desc.get("task", {})
+    if task.get("kind") != "position" or task.get("relative_to"):
+        return None
+    return robot.frame_position(q, task["frame"])
+
+
+def task_mask(desc: Mapping[str, Any]) -> np.ndarray:
+    """The coordinates (indices into x, y, z) a position task keeps (its ``mask``; all three by default)."""
+    return np.nonzero(np.asarray(desc["task"].get("mask", (1, 1, 1)), float))[0]
+
+
+def map_plan_quality(robot: Any, desc: Mapping[str, Any], plan: Any) -> PlanQuality:
+    """:func:`plan_quality` of a plan on a map, with the task frame's path along the
+    motion where the map's task is a world-frame position (:func:`task_frame_position`)."""
+    first = task_frame_position(robot, desc, plan.path[0])
+    points = None if first is None else np.asarray([task_frame_position(robot, desc, q) for q in plan.path])
+    return plan_quality(plan, points)
+
+
+def spread_points(points: Any, k: int) -> np.ndarray:
+    """Indices of up to ``k`` points spread out (farthest-point sampling from the one nearest their mean).
+
+    Example:
+      >>> spread_points([[0.0], [1.0], [2.0], [10.0]], 2).tolist()
+      [2, 3]
+    """
+    points = np.asarray(points, np.float64)
+    if len(points) == 0:
+        return np.zeros(0, int)
+    pick = [int(np.argmin(np.linalg.norm(points - points.mean(0), axis=1)))]
+    d = np.linalg.norm(points - points[pick[0]], axis=1)
+    while len(pick) < min(k, len(points)):
+        pick.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(points - points[pick[-1]], axis=1))
+    return np.array(pick)
+
+
+def plan_report(roadmap: Roadmap, map: str, robot: Any, plan: Any) -> str:
+    """What ``trm plan`` prints of a plan on a map: a line of its figures (nodes,
+    joint-space length, duration, how far the goal node lies from the goal, edge
+    checks) and one of its quality (:func:`map_plan_quality`)."""
+    desc, err = roadmap.meta.maps[map], plan.goal_task_error
+    q = map_plan_quality(robot, desc, plan)
+    metres = desc.get("task", {}).get("kind") == "position"
+    miss = (
+        ""
+        if err is None
+        else (f", goal node {100 * err:.1f} cm from the goal" if metres else f", goal node {err:.3g} from the goal")
+    )
+    ratio = "" if not np.isfinite(q.path_ratio) else f"; hand path {q.path_ratio:.2f} x the straight line"
+    return (
+        f"plan: {_count(len(plan.nodes), 'roadmap node')}, joint-space length {plan.length:.2f} rad, "
+        f"duration {plan.duration:.1f} s{miss}; {_count(plan.stats.edges_checked, 'edge')} checked "
+        f"({plan.stats.edges_blocked} blocked, {plan.stats.replans} re-plans)\n"
+        f"plan quality: largest motor step between waypoints {q.max_motor_step_deg:.1f} deg{ratio}"
+    )
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"

@@ -27,7 +27,7 @@ import importlib
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,8 @@ __all__ = [
     "camera_id",
     "camera_names",
     "default_camera",
+    "draw_map",
+    "draw_plan",
     "plot_map",
     "render_backend",
     "render_frames",
@@ -733,3 +735,191 @@ def _write_png(image: np.ndarray, path: str | os.PathLike[str]) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     iio.imwrite(out, image, extension=".png")
     return out
+
+
+# --------------------------------------------------------------------------- #
+# The pictures of a plan and of a map (what ``trm`` draws).
+# --------------------------------------------------------------------------- #
+
+PLAN_TILES = 8
+"""Most postures :func:`draw_plan` and :func:`draw_map` show in one picture."""
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _attempt(pics: dict[str, Path], key: str, what: str, draw: Callable[[], Any], on_error) -> bool:
+    """``pics[key] = draw()``; where it fails, ``on_error(message)`` (None: raise)."""
+    try:
+        pics[key] = Path(draw())
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure of a picture: say which, carry on
+        if on_error is None:
+            raise
+        on_error(f"cannot draw the {what}: {str(exc) or type(exc).__name__}")
+        return False
+    return True
+
+
+def _tiles(k: int) -> np.ndarray:
+    """At most PLAN_TILES waypoint indices, first and last included."""
+    return np.unique(np.round(np.linspace(0, k - 1, min(k, PLAN_TILES))).astype(int))
+
+
+def _tile_labels(plan: Any, pick: np.ndarray) -> list[str]:
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan.waypoints, axis=0), axis=1))])
+    total = cum[-1] if cum[-1] > 0 else 1.0
+    labels = []
+    for i in pick:
+        t = plan.duration * cum[i] / total  # the timing follows the path length closely
+        what = "start" if i == 0 else ("goal" if i == len(plan.waypoints) - 1 else f"waypoint {i}")
+        labels.append(f"{what}  t~{t:.1f} s")
+    return labels
+
+
+def draw_plan(
+    roadmap: Any,
+    map: str,
+    robot: Any,
+    plan: Any,
+    goal: Any,
+    out: str | os.PathLike[str],
+    *,
+    world: Any = None,
+    cameras: Sequence[Any] = (),
+    on_error: Callable[[str], Any] | None = None,
+    progress: Callable[[int, int], Any] | None = None,
+) -> dict[str, Path]:
+    """The pictures of a plan on a map, as ``trm plan`` writes them.
+
+    ``OUT/plan_map.png`` (the map in task space with the path, the start and
+    the goal), and with ``cameras``: ``OUT/plan_postures.png`` (up to
+    :data:`PLAN_TILES` postures along the plan, a row per camera, the goal
+    marked for a position task) and ``OUT/plan.gif`` (the motion in real
+    time, with the first camera).
+
+    Args:
+      roadmap, map: the roadmap and the map planned on.
+      robot: the map's robot.
+      plan: the :class:`~roadmap.Plan`.
+      goal: (m,) the task-space goal.
+      out: the folder (made if missing).
+      world: the world the plan was made in (the table where it was moved).
+      cameras: the robot pictures' cameras (see :func:`roadmap.spec_file.cameras`);
+        empty: the map picture only.
+      on_error: called with one line for each picture that cannot be drawn,
+        which is then left out; None: the error is raised.
+      progress: ``progress(done, 2)`` around the two robot pictures.
+
+    Returns:
+      The pictures drawn: ``{"map": path, "postures": path, "gif": path}``.
+    """
+    from .quality import task_frame_position, task_mask
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    desc = roadmap.meta.maps[map]
+    goal = np.asarray(goal, np.float64)
+    target = task_frame_position(robot, desc, plan.waypoints[-1])
+    if target is not None:  # the 3-D goal: the coordinates the task leaves out are the hand's at the goal
+        target[task_mask(desc)] = goal
+        target = target[None]
+    start = task_frame_position(robot, desc, plan.waypoints[0])
+    start = None if start is None else start[task_mask(desc)]
+    title = f"plan on map {map!r}: {_count(len(plan.nodes), 'roadmap node')}, {plan.duration:.1f} s"
+    pics: dict[str, Path] = {}
+    _attempt(
+        pics,
+        "map",
+        "map with the plan",
+        lambda: plot_map(
+            roadmap, out / "plan_map.png", map=map, path_nodes=plan.nodes, goal=goal, start=start, title=title
+        ),
+        on_error,
+    )
+    if not cameras:
+        return pics
+    cameras = list(cameras)
+    report = progress if progress is not None else (lambda done, total: None)
+    report(0, 2)
+    pick = _tiles(len(plan.waypoints))
+
+    def postures() -> Path:
+        render_postures(
+            robot,
+            plan.waypoints[pick],
+            out / "plan_postures.png",
+            world=world,
+            camera=cameras,
+            labels=_tile_labels(plan, pick),
+            targets=target,
+            size=(360, 270),
+        )
+        return out / "plan_postures.png"
+
+    _attempt(pics, "postures", "postures along the plan", postures, on_error)
+    report(1, 2)
+    _attempt(
+        pics,
+        "gif",
+        "animation",
+        lambda: animate(
+            robot, plan.path, out / "plan.gif", times=plan.times, world=world, camera=cameras[0], targets=target
+        ),
+        on_error,
+    )
+    report(2, 2)
+    return pics
+
+
+def draw_map(
+    roadmap: Any,
+    map: str,
+    robot: Any,
+    out: str | os.PathLike[str],
+    *,
+    camera: Any,
+    dims: Sequence[int] | None = None,
+    on_error: Callable[[str], Any] | None = None,
+) -> dict[str, Path]:
+    """The pictures of a map, as ``trm render`` writes them: ``OUT/MAP_map.png``
+    (:func:`plot_map`) and, where the map has nodes, ``OUT/MAP_nodes.png``
+    (up to :data:`PLAN_TILES` of its postures spread over its task space,
+    :func:`~roadmap.quality.spread_points`, labelled with their task points).
+
+    Args:
+      roadmap, map: the roadmap and the map.
+      robot: the map's robot.
+      out: the folder.
+      camera: the camera of the node postures.
+      dims: the task coordinates to draw (see :func:`plot_map`).
+      on_error: as :func:`draw_plan`'s.
+
+    Returns:
+      ``{"map": path, "nodes": path}``, of the pictures drawn.
+    """
+    from .quality import spread_points
+
+    out = Path(out)
+    pics: dict[str, Path] = {}
+    _attempt(
+        pics,
+        "map",
+        f"picture of map {map!r}",
+        lambda: plot_map(roadmap, out / f"{map}_map.png", map=map, dims=dims),
+        on_error,
+    )
+    ids = roadmap.nodes_in_map(map)
+    if len(ids):
+        pick = ids[spread_points(np.asarray(roadmap.tasks[map]), PLAN_TILES)]
+        labels = [f"node {i}: t=(" + ", ".join(f"{v:.2f}" for v in roadmap.task_point(int(i))) + ")" for i in pick]
+        path = out / f"{map}_nodes.png"
+
+        def nodes() -> Path:
+            render_postures(robot, roadmap.postures[pick], path, camera=camera, labels=labels, size=(400, 300))
+            return path
+
+        _attempt(pics, "nodes", f"node postures of map {map!r}", nodes, on_error)
+    return pics
