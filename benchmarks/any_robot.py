@@ -278,19 +278,7 @@ def bench_map(nodes: int = 60) -> dict:
         f"{warm_up:.1f} s",
         flush=True,
     )
-    return dict(
-        nodes=stats.nodes,
-        edges=int(rm.num_edges),
-        coverage=stats.coverage,
-        grow_s=grow_s,
-        solve_s=stats.solve_s,
-        connect_s=stats.connect_s,
-        solves=stats.solves,
-        evals=stats.evals,
-        warm_up_s=warm_up,
-        rounds=stats.rounds,
-        stop=stats.stop_reason,
-    )
+    return stats.row() | dict(edges=int(rm.num_edges), grow_s=grow_s, warm_up_s=warm_up)
 
 
 def bench_mesh(batches, repeats: int, n_check: int = 64) -> dict:

@@ -50,34 +50,12 @@ def build(spec, args, max_nodes: int) -> tuple:
     warm = None
     if args.warm:  # the same build again with another seed: everything compiled, the steady-state time
         _, w = grower.grow(seed=args.seed + 1, progress=args.progress)
-        warm = dict(
-            nodes=w.nodes,
-            edges=w.edges,
-            coverage=w.coverage,
-            rounds=w.rounds,
-            wall_s=w.wall_s,
-            solve_s=w.solve_s,
-            connect_s=w.connect_s,
-            stop=w.stop_reason,
-        )
-    first = stats.history[0]["time_s"] if stats.history else float("nan")
+        warm = w.row()
     rest = [h["time_s"] for h in stats.history[1:]]
-    row = dict(
-        map=spec.name,
-        task_dim=spec.task_dim,
-        spacing=spec.spacing,
-        nodes=stats.nodes,
-        edges=stats.edges,
-        coverage=stats.coverage,
-        rounds=stats.rounds,
-        stop=stats.stop_reason,
-        wall_s=stats.wall_s,
-        solve_s=stats.solve_s,
-        connect_s=stats.connect_s,
-        first_round_s=first,
+    row = dict(map=spec.name, task_dim=spec.task_dim, spacing=spec.spacing) | stats.row()
+    row |= dict(
         round_s=float(np.median(rest)) if rest else float("nan"),
         evals_per_s=sum(h["evals"] for h in stats.history[1:]) / max(sum(rest), 1e-9),
-        success_rate=stats.success_rate,
         warm=warm,
         history=stats.history,
     )

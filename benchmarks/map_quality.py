@@ -27,26 +27,19 @@ import time
 from pathlib import Path
 
 import jax
-import networkx as nx
-import numpy as np
 from _host import host_info  # benchmarks/ is the script's folder
 
 from ngik_jax.errors import PlanningError
-from roadmap import MAPS, Grower, GrowSettings, Planner, map_quality, plan_quality
+from roadmap import MAPS, Grower, GrowSettings, Planner, far_nodes, map_quality, plan_quality
 
 
 def plan_across(grower: Grower, rm, name: str) -> dict:
     """Plan from the node nearest to home (joint space) to the farthest node of its component (task space)."""
-    ids = rm.nodes_in_map(name)
-    sub = rm.graph.subgraph(ids.tolist())
-    comp = np.array(sorted(max(nx.connected_components(sub), key=len)))
-    if len(comp) < 2:
-        return dict(ok=False, error="no edges")
-    Q = rm.postures
-    home = np.asarray(grower.spec.robot.home)
-    a = comp[int(np.argmin(np.linalg.norm(Q[comp] - home, axis=1)))]
-    T = np.asarray([rm.graph.nodes[int(i)]["t"] for i in comp])
-    b = comp[int(np.argmax(np.linalg.norm(T - rm.graph.nodes[int(a)]["t"], axis=1)))]
+    try:
+        a, far = far_nodes(rm, name, grower.spec.robot.home, count=1)
+    except PlanningError as e:
+        return dict(ok=False, error=str(e))
+    Q, b = rm.postures, int(far[0])
     checker = grower.checker
     _, key = checker.for_world(grower.world)
     t0 = time.perf_counter()
@@ -76,20 +69,7 @@ def measure(name: str, args) -> dict:
     grower = Grower(spec, settings)
     rm, stats = grower.grow(seed=args.seed, progress=args.progress)
     build_s = time.perf_counter() - t0
-    row = dict(
-        map=name,
-        task_dim=spec.task_dim,
-        spacing=spec.spacing,
-        nodes=stats.nodes,
-        edges=stats.edges,
-        coverage=stats.coverage,
-        rounds=stats.rounds,
-        stop=stats.stop_reason,
-        build_s=build_s,
-        solve_s=stats.solve_s,
-        connect_s=stats.connect_s,
-        first_round_s=stats.history[0]["time_s"] if stats.history else float("nan"),
-    )
+    row = dict(map=name, task_dim=spec.task_dim, spacing=spec.spacing) | stats.row() | dict(build_s=build_s)
     if args.warm:
         _, w = grower.grow(seed=args.seed + 1)
         row["warm_build_s"], row["warm_nodes"] = w.wall_s, w.nodes

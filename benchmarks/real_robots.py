@@ -562,10 +562,8 @@ def bench_map(model: Model, robot, nodes: int) -> dict:
     rm, stats = grower.grow(seed=0)
     warm = time.perf_counter() - t
     q = roadmap.map_quality(rm, "reach")
-    out = dict(
-        nodes=stats.nodes,
+    out = stats.row() | dict(
         edges=int(rm.num_edges),
-        coverage=stats.coverage,
         cold_s=cold,
         warm_s=warm,
         smoothness_index=float(q.smoothness_index),

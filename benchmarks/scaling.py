@@ -94,19 +94,7 @@ def build(k: int, args) -> dict:
     grower.with_stops(max_rounds=1, max_nodes=min(args.nodes, 2 * args.problems)).grow(seed=args.seed + 1)
     warmup = time.perf_counter() - t
     rm, stats = grower.grow(seed=args.seed)
-    return dict(
-        devices=k,
-        nodes=stats.nodes,
-        edges=stats.edges,
-        coverage=stats.coverage,
-        rounds=stats.rounds,
-        stop=stats.stop_reason,
-        wall_s=stats.wall_s,
-        solve_s=stats.solve_s,
-        connect_s=stats.connect_s,
-        warmup_s=warmup,
-        evals=stats.evals,
-    )
+    return dict(devices=k) | stats.row() | dict(warmup_s=warmup)
 
 
 def plot(out: dict, file: Path) -> None:

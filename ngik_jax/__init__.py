@@ -44,6 +44,7 @@ _SUBMODULES = frozenset(
         "polish",
         "robot",
         "robots",
+        "settings",
         "sharding",
         "solver",
         "tasks",
@@ -80,6 +81,10 @@ _NAMES = {
     "Robot": "robot",
     "RotationMotors": "robot",
     "load_robot": "robot",
+    "PolishSettings": "polish",
+    "polish_settings": "polish",
+    "SearchSettings": "settings",
+    "StopSettings": "settings",
     "BatchPlacement": "sharding",
     "batch_mesh": "sharding",
     "Problem": "solver",
@@ -114,7 +119,9 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     )
     from ngik_jax.kinematics import Poses, forward, make_forward
     from ngik_jax.optimizers import OPTIMIZERS, make_optimizer, minimize
+    from ngik_jax.polish import PolishSettings, polish_settings
     from ngik_jax.robot import ContactPairs, Coupling, Robot, RotationMotors, load_robot
+    from ngik_jax.settings import SearchSettings, StopSettings
     from ngik_jax.sharding import BatchPlacement, batch_mesh
     from ngik_jax.solver import Problem, Solver, SolveResult, solve
     from ngik_jax.tasks import TaskFn
@@ -132,17 +139,20 @@ __all__ = [
     "ModelMismatchError",
     "NGIKError",
     "PlanningError",
+    "PolishSettings",
     "Poses",
     "Problem",
     "RoadmapFileError",
     "Robot",
     "RotationMotors",
+    "SearchSettings",
     "ShapeError",
     "SlowPathWarning",
     "HomeCollisionWarning",
     "NGIKWarning",
     "SolveResult",
     "Solver",
+    "StopSettings",
     "TaskFn",
     "Term",
     "UnknownNameError",
@@ -161,6 +171,7 @@ __all__ = [
     "move",
     "optimizers",
     "polish",
+    "polish_settings",
     "robots",
     "sharding",
     "solve",

@@ -108,6 +108,9 @@ class PolishSettings(NamedTuple):
       shrink: ratio between successive trial step lengths (> 1).
       lr: Adam's learning rate (rad); unused by L-BFGS.
       memory: L-BFGS memory (pairs of past steps and gradients).
+      gradient: how a :class:`~ngik_jax.Solver`'s L-BFGS polish gets its
+        gradient: ``"autodiff"`` or ``"differences"`` (see the solver's
+        ``polish_gradient``); :func:`polish` itself differentiates.
     """
 
     method: str
@@ -116,6 +119,7 @@ class PolishSettings(NamedTuple):
     shrink: float
     lr: float
     memory: int
+    gradient: str = "autodiff"
 
 
 def polish_settings(
@@ -126,6 +130,7 @@ def polish_settings(
     shrink: float | None = None,
     lr: float = 0.01,
     memory: int = 10,
+    gradient: str = "autodiff",
 ) -> PolishSettings | None:
     """Validated :class:`PolishSettings`, or None for ``method="none"``.
 
@@ -139,6 +144,8 @@ def polish_settings(
         decades of damping).
       lr: Adam's learning rate (> 0).
       memory: L-BFGS memory (>= 1).
+      gradient: ``"autodiff"`` or ``"differences"`` (the solver's ``polish_gradient``;
+        differences run L-BFGS only).
 
     Raises:
       UnknownNameError: an unknown method (the message lists them).
@@ -157,9 +164,13 @@ def polish_settings(
         raise InvalidParameterError(f"polish_shrink must be > 1, got {shrink}")
     lr = check_float(lr, "polish_lr", positive=True)
     memory = check_int(memory, "polish_memory", minimum=1)
+    if not isinstance(gradient, str) or gradient not in ("autodiff", "differences"):
+        raise unknown_name("polish gradient", str(gradient), ("autodiff", "differences"))
     if method == "none":
         return None
-    return PolishSettings(method, steps, trials, shrink, lr, memory)
+    if gradient == "differences" and method != "lbfgs":
+        raise InvalidParameterError(f"polish_gradient='differences' runs L-BFGS, not {method!r}")
+    return PolishSettings(method, steps, trials, shrink, lr, memory, gradient)
 
 
 def worst_case_evals(settings: PolishSettings | None, dim: int) -> int:

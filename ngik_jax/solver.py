@@ -27,7 +27,7 @@ import numpy as np
 
 from ngik_jax import checks
 from ngik_jax.costs import Cost, finite_as
-from ngik_jax.errors import InvalidParameterError, ShapeError, unknown_name
+from ngik_jax.errors import InvalidParameterError, ShapeError
 from ngik_jax.kinematics import evaluation_bytes, forward
 from ngik_jax.optimizers import (
     STOP_MAX_EVALS,
@@ -37,10 +37,10 @@ from ngik_jax.optimizers import (
     minimize,
     stop_reason_name,
 )
-from ngik_jax.optimizers.driver import MAX_EVALS
 from ngik_jax.optimizers.refine import Refine
 from ngik_jax.optimizers.xnes import default_learning_rate
-from ngik_jax.polish import CLEARANCE_ACTIVE, PolishResult, polish, polish_settings, worst_case_evals
+from ngik_jax.polish import CLEARANCE_ACTIVE, PolishResult, PolishSettings, polish, polish_settings, worst_case_evals
+from ngik_jax.settings import DEFAULT, SearchSettings, StopSettings, overridden, resolve_polish
 from ngik_jax.sharding import BatchPlacement
 from ngik_jax.world import World, default_world
 
@@ -118,25 +118,22 @@ class SolveResult(NamedTuple):
         return stop_reason_name(codes) if codes.ndim == 0 else [stop_reason_name(c) for c in codes.ravel()]
 
 
-def _with_step_and_rate(params: Any, sigma0: Any, eta: Any, dim: int) -> Any:
-    """``params`` with the step size and xNES learning rate of the ``sigma0=`` / ``eta=`` keywords."""
+def _with_step_and_rate(params: Any, search: SearchSettings, dim: int) -> Any:
+    """``params`` with the step size and xNES learning rates of the search settings (those not None)."""
     fields = getattr(params, "_fields", ())
     out = {}
-    if sigma0 is not None:
+    if search.sigma0 is not None:
         name = next((f for f in ("sigma0", "initial_step", "sigma") if f in fields), None)
         if name is None:
             raise InvalidParameterError(f"sigma0: this optimizer's parameters {fields} have no step size")
-        out[name] = np.float32(checks.check_float(sigma0, "sigma0 (rad)", positive=True))
-    if eta is not None:
+        out[name] = np.float32(search.sigma0)
+    for rate in ("eta_sigma", "eta_B"):
+        eta = getattr(search, rate)
+        if eta is None:
+            continue
         if "eta_B" not in fields:
             raise InvalidParameterError("eta: only xNES has learning rates eta_sigma and eta_B")
-        if isinstance(eta, str):
-            if eta != "paper":
-                raise InvalidParameterError(f"eta must be a number or 'paper', got {eta!r}")
-            eta = default_learning_rate(dim)
-        else:
-            eta = checks.check_float(eta, "eta (a number or 'paper')", positive=True, maximum=10.0)
-        out["eta_sigma"] = out["eta_B"] = np.float32(eta)
+        out[rate] = np.float32(default_learning_rate(dim) if eta == "paper" else eta)
     return params._replace(**{k: jnp.asarray(v, jnp.asarray(getattr(params, k)).dtype) for k, v in out.items()})
 
 
@@ -148,6 +145,19 @@ class Solver:
       cost: the composed :class:`~ngik_jax.Cost`.
       optimizer: a registry name (``"xnes"``, ``"sir"``, ``"sird"``, ``"mh"``,
         ``"nelder_mead"``) or an :class:`~ngik_jax.optimizers.Optimizer`.
+      search: the search's :class:`~ngik_jax.SearchSettings` (population,
+        step size, learning rates, noise, limit penalty); default its defaults.
+      stop: the :class:`~ngik_jax.StopSettings` (evaluation budget, patience,
+        spread tolerance); default its defaults.
+      polish: see below: a method name, or a :class:`~ngik_jax.polish.PolishSettings`
+        (:func:`~ngik_jax.polish_settings`).
+
+      The keywords below up to ``polish_gradient`` (but ``optimizer_params``
+      and ``devices``) are shorthands for a field of those objects: given,
+      they take its place (``Solver(r, c, stop=st, max_evals=900)`` is ``st``
+      with ``max_evals=900``); left out, the object's field (or its default,
+      shown here) applies.
+
       popsize: population for population optimizers (the paper: 300);
         None keeps the optimizer's default.
       optimizer_params: dynamic hyperparameters (e.g. ``XNESParams``); the
@@ -222,23 +232,25 @@ class Solver:
         cost: Cost,
         optimizer: str | Optimizer = "xnes",
         *,
-        popsize: int | None = 300,
+        search: SearchSettings | None = None,
+        stop: StopSettings | None = None,
+        polish: str | PolishSettings = "none",
+        popsize: int | None = DEFAULT,
         optimizer_params: Any = None,
-        sigma0: float | None = None,
+        sigma0: float | None = DEFAULT,
         eta: float | str | None = None,
-        max_evals: int = 60_000,
-        patience_evals: int | None = 15_000,
-        sigma_tol: float = 1e-4,
-        noise_std: float = 0.0,
-        limit_penalty: float = 1e3,
+        max_evals: int = DEFAULT,
+        patience_evals: int | None = DEFAULT,
+        sigma_tol: float = DEFAULT,
+        noise_std: float = DEFAULT,
+        limit_penalty: float = DEFAULT,
         devices: Any = "auto",
-        polish: str = "none",
-        polish_steps: int = 30,
-        polish_trials: int = 8,
-        polish_shrink: float | None = None,
-        polish_lr: float = 0.01,
-        polish_memory: int = 10,
-        polish_gradient: str = "autodiff",
+        polish_steps: int = DEFAULT,
+        polish_trials: int = DEFAULT,
+        polish_shrink: float | None = DEFAULT,
+        polish_lr: float = DEFAULT,
+        polish_memory: int = DEFAULT,
+        polish_gradient: str = DEFAULT,
         history_terms: bool = False,
     ):
         checks.check_robot(robot)
@@ -249,31 +261,39 @@ class Solver:
         self.robot, self.cost = robot, cost
         #: whether solves record the terms per generation (SolveResult.history_terms)
         self.history_terms = checks.check_bool(history_terms, "history_terms")
-        if popsize is not None:
-            popsize = checks.check_int(popsize, "popsize", minimum=1)
-        max_evals = checks.check_int(max_evals, "max_evals", minimum=1, maximum=MAX_EVALS)  # int32 counters
-        if patience_evals is not None:
-            patience_evals = checks.check_int(patience_evals, "patience_evals", minimum=1)
-        sigma_tol = checks.check_float(sigma_tol, "sigma_tol", minimum=0.0, float32=True)
-        noise_std = checks.check_float(noise_std, "noise_std", minimum=0.0, float32=True)
-        limit_penalty = checks.check_float(limit_penalty, "limit_penalty", minimum=0.0, float32=True)
-        given = polish_settings(
-            polish, steps=polish_steps, trials=polish_trials, shrink=polish_shrink, lr=polish_lr, memory=polish_memory
+        #: the search's settings (the ``search=`` object with the shorthand keywords given in place of its fields)
+        self.search_settings = overridden(
+            search,
+            SearchSettings,
+            "search",
+            popsize=popsize,
+            sigma0=sigma0,
+            noise_std=noise_std,
+            limit_penalty=limit_penalty,
+        ).with_eta(eta)
+        #: the stop rules (``stop=`` with the shorthand keywords given)
+        self.stop_settings = overridden(
+            stop, StopSettings, "stop", max_evals=max_evals, patience_evals=patience_evals, sigma_tol=sigma_tol
         )
+        popsize, max_evals = self.search_settings.popsize, self.stop_settings.max_evals
+        given, polish_fields = resolve_polish(
+            polish,
+            steps=polish_steps,
+            trials=polish_trials,
+            shrink=polish_shrink,
+            lr=polish_lr,
+            memory=polish_memory,
+            gradient=polish_gradient,
+        )
+        polish_fields.pop("gradient", None)
         #: the polish after each search (None: none); :meth:`polish` uses L-BFGS where it is None
         self.polish_settings = given
-        self._polish_alone = given or polish_settings(
-            "lbfgs", steps=polish_steps, trials=polish_trials, shrink=polish_shrink, lr=polish_lr, memory=polish_memory
-        )
+        self._polish_alone = given or polish_settings("lbfgs", **polish_fields)
         self._smooth = cost.differentiable_part()
         # the polish never lets these get worse: hard terms and black boxes
         self._guard = tuple(dict.fromkeys(cost.hard_names + cost.nondifferentiable_names))
-        if not isinstance(polish_gradient, str) or polish_gradient not in ("autodiff", "differences"):
-            raise unknown_name("polish gradient", str(polish_gradient), ("autodiff", "differences"))
         self._refine = None
-        if polish_gradient == "differences" and given is not None:
-            if given.method != "lbfgs":
-                raise InvalidParameterError(f"polish_gradient='differences' runs L-BFGS, not {given.method!r}")
+        if given is not None and given.gradient == "differences":  # L-BFGS (checked by polish_settings)
             if self._smooth is not None:
                 self._refine = Refine(given.steps, self._smooth_of, self._guard_of, memory=given.memory)
             self.polish_settings = given = None  # the search loop does it
@@ -288,17 +308,17 @@ class Solver:
             raise ShapeError(f"optimizer dimension {optimizer.dim} != robot motors {robot.n_motors}")
         self.optimizer = optimizer
         self.optimizer_params = self._check_optimizer_params(optimizer_params, "optimizer_params")
-        self.optimizer_params = _with_step_and_rate(self.optimizer_params, sigma0, eta, robot.n_motors)
+        self.optimizer_params = _with_step_and_rate(self.optimizer_params, self.search_settings, robot.n_motors)
         if max_evals < optimizer.popsize:
             raise InvalidParameterError(
                 f"max_evals must be >= the population ({optimizer.popsize}): one generation, got {max_evals}"
             )
         self.settings = dict(
             max_evals=max_evals,
-            patience_evals=patience_evals,
-            sigma_tol=sigma_tol,
-            noise_std=noise_std,
-            limit_penalty=limit_penalty,
+            patience_evals=self.stop_settings.patience_evals,
+            sigma_tol=self.stop_settings.sigma_tol,
+            noise_std=self.search_settings.noise_std,
+            limit_penalty=self.search_settings.limit_penalty,
         )
         #: the most evaluations the polish can spend per problem (0 without one)
         self.polish_budget = worst_case_evals(given, robot.n_motors) if self._smooth is not None else 0

@@ -25,6 +25,7 @@ _SUBMODULES = frozenset(
         "build",
         "checker",
         "cli",
+        "console",
         "graph",
         "grower",
         "io",
@@ -77,6 +78,8 @@ _NAMES = {
     "map_spec": "maps",
     "far_goals": "planner",
     "far_nodes": "planner",
+    "plan_first": "planner",
+    "start_posture": "planner",
     "EdgeCheckFn": "planner",
     "Plan": "planner",
     "Planner": "planner",
@@ -87,6 +90,7 @@ _NAMES = {
     "map_quality": "quality",
     "plan_quality": "quality",
     "map_plan_quality": "quality",
+    "plan_report": "quality",
     "spread_points": "quality",
     "task_frame_position": "quality",
     "draw_map": "render",
@@ -103,7 +107,7 @@ __getattr__, __dir__ = _attach("roadmap", _NAMES, _SUBMODULES)
 
 
 if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
-    from . import maps, render
+    from . import build, console, maps, render
     from .build import BuildHooks, BuiltMap, OpenedMap, build_map, open_map
     from .checker import EdgeChecker, map_checker, segment_points, world_key
     from .graph import CROSS, SCHEMA_VERSION, EdgeOk, Roadmap, RoadmapMeta
@@ -119,7 +123,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         save_checkpoint,
     )
     from .maps import MAPS, map_spec
-    from .planner import EdgeCheckFn, Plan, Planner, PlanStats, far_goals, far_nodes
+    from .planner import EdgeCheckFn, Plan, Planner, PlanStats, far_goals, far_nodes, plan_first, start_posture
     from .plot import plot_map
     from .quality import (
         MapQuality,
@@ -127,6 +131,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         map_plan_quality,
         map_quality,
         plan_quality,
+        plan_report,
         spread_points,
         task_frame_position,
     )
@@ -159,7 +164,9 @@ __all__ = [
     "Roadmap",
     "RoadmapMeta",
     "animate",
+    "build",
     "build_map",
+    "console",
     "densify",
     "draw_map",
     "draw_plan",
@@ -176,7 +183,9 @@ __all__ = [
     "maps",
     "open_map",
     "output_lock",
+    "plan_first",
     "plan_quality",
+    "plan_report",
     "plot_map",
     "render",
     "render_postures",
@@ -186,6 +195,7 @@ __all__ = [
     "save_checkpoint",
     "segment_points",
     "spread_points",
+    "start_posture",
     "task_frame_position",
     "time_parameterize",
     "world_key",

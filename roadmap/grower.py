@@ -55,7 +55,6 @@ from ngik_jax import checks
 from ngik_jax.costs import compose
 from ngik_jax.errors import InvalidParameterError, RoadmapFileError, ShapeError
 from ngik_jax.kinematics import forward
-from ngik_jax.optimizers import make_optimizer
 from ngik_jax.solver import Problem, Solver
 from ngik_jax.world import default_world
 
@@ -202,24 +201,18 @@ class Grower:
             weight=spec.build_weight,
         )
         self.cost = spec.cost + compose({BUILD_TERM: build})
-        opt = make_optimizer("xnes", robot.n_motors, popsize=s.popsize)
-        f32 = jnp.float32
-        oparams = opt.default_params()._replace(sigma0=f32(s.sigma0), eta_sigma=f32(s.eta_sigma), eta_B=f32(s.eta_B))
-        node_sigma0 = s.sigma0 if s.node_sigma0 is None else s.node_sigma0
-        self._oparams = {"first": oparams, "node": oparams._replace(sigma0=f32(node_sigma0))}
         self.solver = Solver(
             robot,
             self.cost,
-            opt,
-            optimizer_params=oparams,
-            max_evals=s.max_evals,
-            patience_evals=s.patience_evals,
-            noise_std=s.noise_std,
+            "xnes",
+            search=s.search_settings,
+            stop=s.stop_settings,
+            polish=s.polish_settings or "none",
             devices=devices,
-            polish=s.polish,
-            polish_steps=s.polish_steps,
-            polish_gradient=s.polish_gradient,
         )
+        oparams = self.solver.optimizer_params  # sigma0 and the learning rates of the first solves
+        node_sigma0 = s.sigma0 if s.node_sigma0 is None else s.node_sigma0
+        self._oparams = {"first": oparams, "node": oparams._replace(sigma0=jnp.float32(node_sigma0))}
         # a round is one batch of problems_per_round solves: refuse one that cannot fit, before compiling
         self.solver.check_batch_memory(
             s.problems_per_round, f"a round of problems_per_round={s.problems_per_round} solves (popsize {s.popsize})"

@@ -17,6 +17,8 @@ from typing import Any
 from ngik_jax import checks
 from ngik_jax.errors import InvalidParameterError
 from ngik_jax.optimizers import MAX_EVALS
+from ngik_jax.polish import PolishSettings, polish_settings
+from ngik_jax.settings import SearchSettings, StopSettings
 
 from .validate import MAX_COUNT
 
@@ -68,6 +70,12 @@ class GrowSettings:
         predict at the new node's likely place (a local linear model of the
         map, :mod:`roadmap.predict`) instead of the start node's own; False:
         the paper's start.
+
+    The solver's fields reach the grower's :class:`~ngik_jax.Solver` as its
+    settings objects, :attr:`search_settings`, :attr:`stop_settings` and
+    :attr:`polish_settings` (the fields stay flat: the keywords, the
+    ``dataclasses.replace`` calls and the checkpoints' fingerprint of earlier
+    versions read them).
 
     Every field is checked when the settings are made (an
     :class:`~ngik_jax.InvalidParameterError` naming it): counts are integers
@@ -215,6 +223,30 @@ class GrowSettings:
         d = {k: v for k, v in dataclasses.asdict(self).items() if k not in STOP_FIELDS + _EDGE_FIELDS}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
+    # The solver's settings objects, as the grower hands them to its Solver.
+    @property
+    def search_settings(self) -> SearchSettings:
+        """The solver's :class:`~ngik_jax.SearchSettings`: ``popsize``, ``sigma0`` (the
+        first solves'; :attr:`node_sigma0` is the grower's own), ``eta_sigma``, ``eta_B``, ``noise_std``."""
+        return SearchSettings(
+            popsize=self.popsize,
+            sigma0=self.sigma0,
+            eta_sigma=self.eta_sigma,
+            eta_B=self.eta_B,
+            noise_std=self.noise_std,
+        )
+
+    @property
+    def stop_settings(self) -> StopSettings:
+        """Each solve's :class:`~ngik_jax.StopSettings`: ``max_evals``, ``patience_evals``."""
+        return StopSettings(max_evals=self.max_evals, patience_evals=self.patience_evals)
+
+    @property
+    def polish_settings(self) -> PolishSettings | None:
+        """Each solve's polish (:func:`~ngik_jax.polish_settings` of ``polish``,
+        ``polish_steps``, ``polish_gradient``), None for ``polish="none"``."""
+        return polish_settings(self.polish, steps=self.polish_steps, gradient=self.polish_gradient)
+
 
 @dataclass
 class GrowStats:
@@ -254,3 +286,25 @@ class GrowStats:
     def to_json(self) -> dict[str, Any]:
         """The statistics as a JSON-able dict."""
         return dataclasses.asdict(self)
+
+    def row(self) -> dict[str, Any]:
+        """The build's figures as one flat row (a benchmark's table or JSON): ``nodes``,
+        ``edges``, ``coverage``, ``rounds``, ``stop`` (the stop reason), ``wall_s``,
+        ``solve_s``, ``connect_s``, ``solves``, ``evals``, ``nonfinite``,
+        ``success_rate`` and ``first_round_s`` (the first round's time, which
+        compiles the solver in a fresh build; NaN without rounds)."""
+        return dict(
+            nodes=self.nodes,
+            edges=self.edges,
+            coverage=self.coverage,
+            rounds=self.rounds,
+            stop=self.stop_reason,
+            wall_s=self.wall_s,
+            solve_s=self.solve_s,
+            connect_s=self.connect_s,
+            solves=self.solves,
+            evals=self.evals,
+            nonfinite=self.nonfinite,
+            success_rate=self.success_rate,
+            first_round_s=self.history[0]["time_s"] if self.history else float("nan"),
+        )
