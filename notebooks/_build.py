@@ -582,8 +582,7 @@ segments for collisions in one batched device call per search.
 robot, world = spec.robot, grower.world
 checker = grower.checker
 planner = roadmap.Planner(rm, checker, velocity_limits=robot.velocity_limits)
-T = rm.tasks["reach"]
-goal = T[np.argmax(np.linalg.norm(T - T[0], axis=1))]      # the far side of the map
+goal = roadmap.far_goals(rm, "reach", robot.home)[0]      # the far side of the map, seen from home
 key = checker.register(world)
 plan = planner.plan(robot.home, goal, map="reach", world_key=key)
 print(f"path through nodes {plan.nodes}: {plan.length:.2f} rad, {plan.duration:.1f} s; "
@@ -622,12 +621,16 @@ display(Image(filename=str(gif)))
     md("""
 Save the map (`roadmap.save(rm, "reach.trm")`: atomic, checksummed, carrying the
 model hash) and plan on it later, or from the shell: `trm plan reach.trm --goal 0.3,0.2`.
+`roadmap.open_map` reads it back with the robot it was built for (rebuilt from the
+file, and the file checked against it: the model, its motors and their limits);
+`roadmap.build_map("reach", OUT, nodes=...)` is the whole of `trm build` as one call.
 """),
     code("""
 path = OUT / "reach.trm"
 roadmap.save(rm, path)
-again = roadmap.load(path, model_hash=robot.model_hash, motor_names=robot.motor_names)
-print(path, len(again), "nodes,", again.num_edges, "edges")
+opened = roadmap.open_map(path)
+again = opened.roadmap
+print(path, len(again), "nodes,", again.num_edges, "edges, for", opened.robot.name)
 """),
 ]
 

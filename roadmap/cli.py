@@ -22,6 +22,8 @@ cannot be drawn is said in one ``trm: warning:`` line and left out (``render``,
 whose work they are, then exits 2). The library's warnings (a home posture in
 collision) are one such line each.
 
+The work is the library's (:func:`roadmap.build.build_map`, :func:`~roadmap.build.open_map`,
+:mod:`roadmap.planner`, :mod:`roadmap.render`, :mod:`roadmap.console`): this module parses and prints.
 The first run compiles the solver and the edge checker (a minute or two on a
 small CPU); JAX's persistent compilation cache makes later runs start fast.
 """
