@@ -252,7 +252,7 @@ cost = nj.compose(
     reach=nj.costs.position(robot, "l_palm", (0.25, 0.2, 0.15), weight=1e4),
 )
 def split(solver, q0, key, problem):
-    t = time.perf_counter(); low = solver.lower()
+    t = time.perf_counter(); low = solver.lower_solve()
     tr = time.perf_counter() - t
     t = time.perf_counter(); comp = low.compile(); co = time.perf_counter() - t
     t = time.perf_counter(); jax.block_until_ready(comp(q0, key, problem, solver.optimizer_params)); run = time.perf_counter() - t

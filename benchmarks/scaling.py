@@ -65,7 +65,7 @@ def throughput(robot, cost, k: int, batch: int, repeats: int) -> dict:
     Q = robot.random_postures(np.random.default_rng(0), batch).astype(np.float32)
     n = place.padded(batch)
     Qd, prob = place.put(Q, batch), place.replicate(solver.problem())
-    fn = solver._eval  # the jitted, vmapped evaluation that Solver.evaluate runs
+    fn = solver.batch_evaluation  # the jitted, vmapped evaluation that Solver.evaluate runs
     t = time.perf_counter()
     jax.block_until_ready(fn(Qd, prob))
     first = time.perf_counter() - t
@@ -96,19 +96,7 @@ def build(k: int, args) -> dict:
     grower.with_stops(max_rounds=1, max_nodes=min(args.nodes, 2 * args.problems)).grow(seed=args.seed + 1)
     warmup = time.perf_counter() - t
     rm, stats = grower.grow(seed=args.seed)
-    return dict(
-        devices=k,
-        nodes=stats.nodes,
-        edges=stats.edges,
-        coverage=stats.coverage,
-        rounds=stats.rounds,
-        stop=stats.stop_reason,
-        wall_s=stats.wall_s,
-        solve_s=stats.solve_s,
-        connect_s=stats.connect_s,
-        warmup_s=warmup,
-        evals=stats.evals,
-    )
+    return dict(devices=k) | stats.row() | dict(warmup_s=warmup)
 
 
 def plot(out: dict, file: Path) -> None:

@@ -55,11 +55,10 @@ from ngik_jax import checks
 from ngik_jax.costs import compose
 from ngik_jax.errors import InvalidParameterError, RoadmapFileError, ShapeError
 from ngik_jax.kinematics import forward
-from ngik_jax.optimizers import make_optimizer
 from ngik_jax.solver import Problem, Solver
 from ngik_jax.world import default_world
 
-from .checker import EdgeChecker
+from .checker import EdgeChecker, map_checker
 from .graph import Roadmap
 from .io import (
     check_counter,
@@ -73,8 +72,8 @@ from .io import (
     save_checkpoint,
 )
 from .predict import extrapolate_postures, free_spots, lattice_targets
-from .settings import _STOP_FIELDS, MAX_NEIGHBOURS, GrowSettings, GrowStats
-from .spec import _BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
+from .settings import MAX_NEIGHBOURS, STOP_FIELDS, GrowSettings, GrowStats
+from .spec import BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
 from .validate import check_model
 
 __all__ = [
@@ -202,24 +201,18 @@ class Grower:
             weight=spec.build_weight,
         )
         self.cost = spec.cost + compose({BUILD_TERM: build})
-        opt = make_optimizer("xnes", robot.n_motors, popsize=s.popsize)
-        f32 = jnp.float32
-        oparams = opt.default_params()._replace(sigma0=f32(s.sigma0), eta_sigma=f32(s.eta_sigma), eta_B=f32(s.eta_B))
-        node_sigma0 = s.sigma0 if s.node_sigma0 is None else s.node_sigma0
-        self._oparams = {"first": oparams, "node": oparams._replace(sigma0=f32(node_sigma0))}
         self.solver = Solver(
             robot,
             self.cost,
-            opt,
-            optimizer_params=oparams,
-            max_evals=s.max_evals,
-            patience_evals=s.patience_evals,
-            noise_std=s.noise_std,
+            "xnes",
+            search=s.search_settings,
+            stop=s.stop_settings,
+            polish=s.polish_settings or "none",
             devices=devices,
-            polish=s.polish,
-            polish_steps=s.polish_steps,
-            polish_gradient=s.polish_gradient,
         )
+        oparams = self.solver.optimizer_params  # sigma0 and the learning rates of the first solves
+        node_sigma0 = s.sigma0 if s.node_sigma0 is None else s.node_sigma0
+        self._oparams = {"first": oparams, "node": oparams._replace(sigma0=jnp.float32(node_sigma0))}
         # a round is one batch of problems_per_round solves: refuse one that cannot fit, before compiling
         self.solver.check_batch_memory(
             s.problems_per_round, f"a round of problems_per_round={s.problems_per_round} solves (popsize {s.popsize})"
@@ -249,9 +242,9 @@ class Grower:
           The new :class:`Grower` (a resumed build may use it: stop rules are
           not part of the checkpoint's fingerprint).
         """
-        bad = sorted(set(stops) - set(_STOP_FIELDS))
+        bad = sorted(set(stops) - set(STOP_FIELDS))
         if bad:
-            raise InvalidParameterError(f"only the stop rules {list(_STOP_FIELDS)} can be changed, not {bad}")
+            raise InvalidParameterError(f"only the stop rules {list(STOP_FIELDS)} can be changed, not {bad}")
         other = copy.copy(self)
         other.settings = dataclasses.replace(self.settings, **stops)
         return other
@@ -260,8 +253,8 @@ class Grower:
     def checker(self) -> EdgeChecker:
         """The edge checker of the map's hard terms (built on first use)."""
         if "checker" not in self._shared:
-            self._shared["checker"] = EdgeChecker.for_map(
-                self.spec, max_step=self.settings.edge_step, world=self.world, devices=self.devices
+            self._shared["checker"] = map_checker(
+                self.spec.robot, self.spec, max_step=self.settings.edge_step, world=self.world, devices=self.devices
             )
         return self._shared["checker"]
 
@@ -332,10 +325,9 @@ class Grower:
             starts = select_starts(pool, roadmap.successes[pool], roadmap.trials[pool], P, rng)
             Q_all = roadmap.postures
             Q0 = Q_all[starts]
-            task_of = lambda i: roadmap.graph.nodes[int(i)]["t"]
-            T_start = np.asarray([task_of(i) for i in starts])
+            T_start = roadmap.task_points(starts)
             nb, _ = roadmap.nearest_task(T_start, slots, map=spec.name)
-            T_nb[:, : nb.shape[1]] = np.asarray([task_of(i) for i in nb.ravel()]).reshape(P, -1, m)
+            T_nb[:, : nb.shape[1]] = roadmap.task_points(nb.ravel()).reshape(P, -1, m)
             real[:, : nb.shape[1]] = 1.0
             kk = min(k, nb.shape[1])
             Q_nb[:, :kk], smooth[:, :kk] = Q_all[nb[:, :kk]], 1.0
@@ -360,7 +352,7 @@ class Grower:
         first = (np.arange(slots) < k)[None]
         # the term's box lies a little inside the map's: a converged solve whose optimum is pulled
         # outside (towards home) stops just inside the bounds, not just beyond them
-        inset = np.minimum(_BOX_INSET * spec.spacing, 0.25 * (spec.upper - spec.lower))
+        inset = np.minimum(BOX_INSET * spec.spacing, 0.25 * (spec.upper - spec.lower))
         build = [
             map_building_params(
                 T_nb[i],

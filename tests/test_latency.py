@@ -72,5 +72,5 @@ def test_the_solve_program_stays_small():
         collision=nj.costs.collision(robot, weight=10.0),
         reach=nj.costs.position(robot, "l_palm", (0.25, 0.2, 0.15), weight=1e4),
     )
-    lines = nj.Solver(robot, cost, max_evals=3000).lower().as_text().count("\n")
+    lines = nj.Solver(robot, cost, max_evals=3000).lower_solve().as_text().count("\n")
     assert lines < 8_000, f"the solve program grew to {lines} lines of StableHLO (bound 8 000)"
