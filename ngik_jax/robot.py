@@ -682,6 +682,53 @@ def _vector(value: Any, n: int, what: str, default: np.ndarray) -> np.ndarray:
     return check_array(value, what, (n,), float32=True)
 
 
+def _filtered_pairs(m: mujoco.MjModel) -> list[tuple[int, int]]:
+    """The geom pairs MuJoCo's collision filter lets through (besides declared ``<pair>`` elements).
+
+    MuJoCo's rules (its documentation's "Collision detection"; MJX's
+    ``geom_pairs`` applies the same, ``tests/test_model.py`` checks they
+    agree): bodies welded together never collide, nor (unless the
+    ``filterparent`` flag is disabled) a body and its parent, except with the
+    world; body pairs named by ``<exclude>`` do not; two geoms collide when
+    one's ``contype`` shares a bit with the other's ``conaffinity``; plane-plane
+    and plane-heightfield pairs are skipped. Each pair is ordered by geom
+    type (the lower first), as MJX orders them. Pure host code, so loading a
+    model does not import MJX (a second on a small CPU).
+    """
+    contype, conaff, gtype = m.geom_contype, m.geom_conaffinity, m.geom_type
+    active = (contype | conaff) != 0
+    excluded = {int(x) for x in m.exclude_signature}
+    filterparent = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+    plane, hfield = int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_HFIELD)
+    geoms = [
+        [g for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b]) if active[g]]
+        for b in range(m.nbody)
+    ]
+    weld = m.body_weldid
+    out = []
+    for b1 in range(m.nbody):
+        if not geoms[b1]:
+            continue
+        w1 = weld[b1]
+        w1_parent = weld[m.body_parentid[w1]]
+        for b2 in range(b1, m.nbody):
+            if not geoms[b2] or ((b1 << 16) + b2) in excluded:
+                continue
+            w2 = weld[b2]
+            if w1 == w2:
+                continue  # one rigid body
+            if filterparent and w1 != 0 and w2 != 0 and (w1 == weld[m.body_parentid[w2]] or w2 == w1_parent):
+                continue  # parent and child
+            for g1 in geoms[b1]:
+                for g2 in geoms[b2]:
+                    a, b = (g1, g2) if gtype[g1] <= gtype[g2] else (g2, g1)
+                    if gtype[a] == plane and gtype[b] in (plane, hfield):
+                        continue
+                    if (contype[a] & conaff[b]) or (contype[b] & conaff[a]):
+                        out.append((int(a), int(b)))
+    return out
+
+
 def _pairs(m: mujoco.MjModel) -> ContactPairs:
     """Declared ``<pair>`` elements plus contype/conaffinity-filtered pairs."""
     seen, g1s, g2s = set(), [], []
@@ -695,12 +742,8 @@ def _pairs(m: mujoco.MjModel) -> ContactPairs:
 
     for i in range(m.npair):
         add(int(m.pair_geom1[i]), int(m.pair_geom2[i]))
-    _load_mjx()  # before MJX's internals: quietly
-    from mujoco.mjx._src import collision_driver  # the same filtering rules as MJX
-
-    for a, b, pair_id in collision_driver.geom_pairs(m):
-        if pair_id < 0:
-            add(int(a), int(b))
+    for a, b in _filtered_pairs(m):
+        add(a, b)
     names = tuple(f"{geom_name(m, a)}|{geom_name(m, b)}" for a, b in zip(g1s, g2s))
     return ContactPairs(np.array(g1s, dtype=np.int32), np.array(g2s, dtype=np.int32), names)
 

@@ -627,3 +627,45 @@ def test_a_coupling_keeps_the_ranges_of_motors_named_after_joints():
     r = nj.load_robot(TOY_XML, coupling=(["j0", "fold"], A, np.zeros(m.nq)))
     np.testing.assert_allclose(r.lower, [-3.0, -np.pi])
     np.testing.assert_allclose(r.upper, [3.0, np.pi])
+
+
+def _filter_test_models():
+    """MJCF files whose collision filtering the pair list must match MuJoCo's (MJX's geom_pairs)."""
+    root = Path(models.__file__).parent
+    paths = sorted(root.glob("icub/scene_*.xml")) + [root / "toy" / "two_link_arm.xml"]
+    paths += sorted(root.glob("third_party/aloha/*.xml"))
+    try:
+        from dm_control import suite  # noqa: F401 - only its model files
+
+        base = Path(suite.__file__).parent
+        paths += [
+            base / "quadruped.xml",
+            base / "humanoid_CMU.xml",
+            base.parent / "third_party" / "kinova" / "jaco_arm.xml",
+        ]
+    except ImportError:
+        pass
+    return [p for p in paths if p.exists() and "<mujocoinclude" not in p.read_text(errors="replace")]
+
+
+@pytest.mark.parametrize("path", _filter_test_models(), ids=lambda p: p.name)
+def test_collision_filter_matches_mujoco(path):
+    """The library's own pair filter (so loading imports no MJX) gives MJX's pairs, in MJX's order."""
+    from ngik_jax._mjx import mjx
+    from ngik_jax.robot import _filtered_pairs
+
+    mjx()  # quietly
+    from mujoco.mjx._src import collision_driver
+
+    m = mujoco.MjModel.from_xml_path(str(path))
+    theirs = [(int(a), int(b)) for a, b, pair in collision_driver.geom_pairs(m) if pair < 0]
+    declared = {tuple(sorted((int(a), int(b)))) for a, b in zip(m.pair_geom1, m.pair_geom2)}
+    theirs = [p for p in theirs if tuple(sorted(p)) not in declared]
+    ours = [p for p in _filtered_pairs(m) if tuple(sorted(p)) not in declared]
+    assert ours == theirs
+
+
+def test_loading_a_tree_model_imports_no_mjx():
+    code = "import sys, ngik_jax as nj; nj.robots.icub(); print('mujoco.mjx' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr[-2000:]
