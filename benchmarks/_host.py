@@ -48,14 +48,18 @@ def _git(*args: str) -> str | None:
 def git_state() -> tuple[str | None, bool | None]:
     """(HEAD's full commit, whether tracked files differ from it); ``(None, None)`` without git.
 
-    Where the tree was copied without its history (a GPU machine given the
-    working tree only), ``$NGIK_BENCH_COMMIT`` names the commit it was copied
-    from (its dirtiness then unknown).
+    ``$NGIK_BENCH_COMMIT``, where set, names the commit instead (its
+    dirtiness then unknown): for a tree copied to another machine without its
+    history, or with a stale one (the GPU machines get the working tree over
+    an older ``.git``).
     """
+    given = os.environ.get("NGIK_BENCH_COMMIT")
+    if given:
+        full = _git("rev-parse", "--verify", "--quiet", f"{given}^{{commit}}")
+        return (full or given), None
     commit = _git("rev-parse", "HEAD")
     if commit is None:
-        given = os.environ.get("NGIK_BENCH_COMMIT")
-        return (given, None) if given else (None, None)
+        return None, None
     status = _git("status", "--porcelain", "--untracked-files=no")
     return commit, (bool(status) if status is not None else None)
 

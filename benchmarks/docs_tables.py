@@ -562,6 +562,103 @@ def _perf_learning_rates(r):
 # ---------------------------------------------------------------- docs/hybrid.md
 
 
+LATENCY = (*SOLVE, "ngik_jax/sharding.py", "ngik_jax/robot.py")
+
+
+@table("perf-generation", PERF, {"latency_gpu.json": SOLVE, "latency_gpu_eigh.json": SOLVE})
+def _perf_generation(r):
+    new, old = r["latency_gpu.json"]["generation"], r["latency_gpu_eigh.json"]["generation"]
+    a, b = new["per_generation_ms"], old["per_generation_ms"]
+    lines = [
+        head("per generation (ms), population " + str(new["popsize"]), "xNES by eigh (before)", "by the series (now)")
+    ]
+    for k in a:
+        if k in b and not k.startswith("expm"):
+            lines.append(row(k, f"{b[k]:.3f}", f"{a[k]:.3f}"))
+    lines.append(
+        row("the matrix exponential alone", f"{a['expm by eigh alone']:.3f}", f"{a['expm_symmetric alone']:.3f}")
+    )
+    lines.append(
+        row(
+            "solve / (cost + xNES alone)",
+            f"{old['ratio_to_cost_plus_optimizer']:.2f}",
+            f"{new['ratio_to_cost_plus_optimizer']:.2f}",
+        )
+    )
+    lines.append(
+        row(
+            f"one Table III posture-1 solve, {thou(new['solve_evals'])} evaluations, warm",
+            ms(old["solve_wall_s"]),
+            ms(new["solve_wall_s"]),
+        )
+    )
+    lines.append(
+        row(f"its median cost, {len(new['costs'])} seeds", f"{old['median_cost']:.4f}", f"{new['median_cost']:.4f}")
+    )
+    dev = device(r["latency_gpu.json"])
+    return (
+        "\n".join(lines)
+        + f"\n\nOne {dev}, `python benchmarks/latency.py --parts generation` (`--expm eigh` for the before)."
+    )
+
+
+@table("perf-first-calls", PERF, {"latency_gpu_first.json": LATENCY})
+def _perf_first_calls(r):
+    f = r["latency_gpu_first.json"]["first"]
+    lines = [head("first call in a fresh process", "no compilation cache", "cache warm", "warm")]
+    s, sw = f["solve"]["cold_cache"], f["solve"]["warm_cache"]
+    lines.append(
+        row(
+            "import + load the iCub",
+            f"{s['import_s'] + s['load_robot_s']:.1f} s",
+            f"{sw['import_s'] + sw['load_robot_s']:.1f} s",
+            "",
+        )
+    )
+    lines.append(
+        row(
+            "the README's reach solve: trace / compile / run",
+            f"{s['trace_lower_s']:.1f} / {s['compile_s']:.1f} / {s['first_run_s']:.2f} s",
+            f"{sw['trace_lower_s']:.1f} / {sw['compile_s']:.1f} / {sw['first_run_s']:.2f} s",
+            ms(s["warm_s"]),
+        )
+    )
+    p, pw = f["polish"]["cold_cache"], f["polish"]["warm_cache"]
+    lines.append(
+        row(
+            "the same with the Newton polish",
+            f"{p['first_solve_s']:.1f} s",
+            f"{pw['first_solve_s']:.1f} s",
+            ms(p["warm_solve_s"]),
+        )
+    )
+    m, mw = f["map"]["cold_cache"], f["map"]["warm_cache"]
+    lines.append(
+        row(
+            "a reach map's first round (64 problems)",
+            f"{m['first_round_s']:.1f} s",
+            f"{mw['first_round_s']:.1f} s",
+            f"{m['warm_round_s']:.2f} s",
+        )
+    )
+    q, qw = f["plan"]["cold_cache"], f["plan"]["warm_cache"]
+    lines.append(
+        row(
+            "the first A* query with edge checks",
+            f"{q['first_query_s']:.1f} s",
+            f"{qw['first_query_s']:.2f} s",
+            ms(q["warm_query_s"]),
+        )
+    )
+    dev = device(r["latency_gpu_first.json"])
+    return (
+        "\n".join(lines)
+        + f"\n\nOne {dev}, `python benchmarks/latency.py --parts first` (each row two fresh processes, the second"
+        f" reading the cache the first wrote); the solve program: {thou(s['hlo_ops'])} lines of StableHLO,"
+        f" {s['compiled_kernels']} compiled kernels."
+    )
+
+
 @table("hybrid-gpu", "docs/hybrid.md", {"hybrid_gpu.json": SOLVE})
 def _hybrid_gpu(r):
     h = r["hybrid_gpu.json"]
@@ -632,6 +729,38 @@ _REAL = (
 )
 #: what the real-robot figures measure: the cost on any model, its loading, the maps
 REAL = (*COST, "ngik_jax/solver.py", "ngik_jax/optimizers", "models/third_party", *BUILD[len(SOLVE) :])
+
+
+@table("any-real-robots-gpu", "docs/any_robot.md", {"real_robots_gpu.json": REAL})
+def _any_real_robots_gpu(r):
+    d = r["real_robots_gpu.json"]
+    lines = [
+        head(
+            "model",
+            "batch",
+            "broad phase on (postures/s)",
+            "off",
+            "on / off",
+            "x C MuJoCo 1 thread",
+            "x C, 16 processes",
+        )
+    ]
+    for name, m in d["models"].items():
+        c = m["c_mujoco"]["mj_kinematics+mj_collision"]
+        for b, v in m["cost"].items():
+            on, off = v["broad phase on"]["rate"], v["broad phase off"]["rate"]
+            lines.append(
+                row(
+                    name,
+                    thou(int(b)),
+                    sci(on),
+                    sci(off),
+                    f"{on / off:.2f}",
+                    f"{on / c['1 thread']:.0f}",
+                    f"{on / c['16 processes']:.1f}",
+                )
+            )
+    return "\n".join(lines) + f"\n\nOne {device(d)}; C MuJoCo is `mj_kinematics + mj_collision` on that host's CPU."
 
 
 @table("any-real-robots", "docs/any_robot.md", {"real_robots_cpu_gjk_models.json": REAL, "real_robots_cpu.json": REAL})
