@@ -56,7 +56,7 @@ COST = (
     "ngik_jax/contacts.py",
     "ngik_jax/convex.py",
     "ngik_jax/broadphase.py",
-    "ngik_jax/costs.py",
+    "ngik_jax/costs",
     "ngik_jax/_frames.py",
     "ngik_jax/_mjx.py",
     "ngik_jax/robot.py",
