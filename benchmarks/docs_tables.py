@@ -60,6 +60,7 @@ COST = (
     "ngik_jax/_frames.py",
     "ngik_jax/_mjx.py",
     "ngik_jax/robot.py",
+    "ngik_jax/loading.py",
     "ngik_jax/robots.py",
     "models/icub",
 )

@@ -40,6 +40,7 @@ _SUBMODULES = frozenset(
         "costs",
         "errors",
         "kinematics",
+        "loading",
         "optimizers",
         "polish",
         "robot",
@@ -80,7 +81,7 @@ _NAMES = {
     "Coupling": "robot",
     "Robot": "robot",
     "RotationMotors": "robot",
-    "load_robot": "robot",
+    "load_robot": "loading",
     "PolishSettings": "polish",
     "polish_settings": "polish",
     "SearchSettings": "settings",
@@ -118,9 +119,10 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         UnknownNameError,
     )
     from ngik_jax.kinematics import Poses, forward, make_forward
+    from ngik_jax.loading import load_robot
     from ngik_jax.optimizers import OPTIMIZERS, make_optimizer, minimize
     from ngik_jax.polish import PolishSettings, polish_settings
-    from ngik_jax.robot import ContactPairs, Coupling, Robot, RotationMotors, load_robot
+    from ngik_jax.robot import ContactPairs, Coupling, Robot, RotationMotors
     from ngik_jax.settings import SearchSettings, StopSettings
     from ngik_jax.sharding import BatchPlacement, batch_mesh
     from ngik_jax.solver import Problem, Solver, SolveResult, solve

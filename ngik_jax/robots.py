@@ -7,7 +7,8 @@ import importlib
 from ngik_jax import checks
 from ngik_jax.costs import Term, joint_inequalities
 from ngik_jax.errors import unknown_name
-from ngik_jax.robot import Robot, load_robot
+from ngik_jax.loading import load_robot
+from ngik_jax.robot import Robot
 
 __all__ = ["ICUB_SCENES", "TWO_LINK_ARM", "icub", "icub_shoulder_cables", "two_link_arm"]
 

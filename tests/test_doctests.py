@@ -2,7 +2,7 @@
 
 Cost terms and :func:`ngik_jax.compose` (``ngik_jax.costs``), task functions
 (``ngik_jax.tasks``), the world helpers (``ngik_jax.world``), robot loading
-(``ngik_jax.robot``), the shipped example arm (``ngik_jax.robots``), and the
+(``ngik_jax.robot``, ``ngik_jax.loading``), the shipped example arm (``ngik_jax.robots``), and the
 roadmap and planner basics (``roadmap.graph``, ``roadmap.planner``). The
 examples use the shipped two-link arm (``nj.robots.two_link_arm()``), so the
 whole module runs in seconds (no iCub compile).
@@ -20,6 +20,7 @@ MODULES = {  # module: the fewest examples it must hold (so a lost docstring sho
     "ngik_jax.tasks": 7,
     "ngik_jax.world": 2,
     "ngik_jax.robot": 2,
+    "ngik_jax.loading": 1,
     "ngik_jax.robots": 1,
     "ngik_jax.polish": 1,
     "roadmap.graph": 6,

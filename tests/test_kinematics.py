@@ -204,7 +204,7 @@ def test_pairs_the_motors_cannot_move_are_dropped(rng):
     kept = set(robot.pairs.names)
     dropped = set(robot.dropped_pairs.names)
     # all MuJoCo's pairs are accounted for, once
-    from ngik_jax.robot import _pairs
+    from ngik_jax.loading import _pairs
 
     assert not kept & dropped and kept | dropped == set(_pairs(m).names)
     # carried by the same moving body, or both fixed in the world
