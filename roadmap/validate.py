@@ -6,7 +6,8 @@ The bounds every roadmap is held to (:data:`POSTURE_BOUND`,
 and the host-side checks that :mod:`roadmap.graph`, :mod:`roadmap.io`,
 :mod:`roadmap.planner`, :mod:`roadmap.trajectory` and the grower share:
 arrays, postures, JSON values, edge-checker answers, map descriptions and
-the model a roadmap was built for. Argument checks that are not about
+the model a roadmap was built for; and the content-rule helpers
+(:class:`ContentError`, :func:`need`) of the state and file checks. Argument checks that are not about
 roadmap data are :mod:`ngik_jax.checks`.
 
 This module is pure NumPy: it never imports jax.
@@ -33,6 +34,7 @@ __all__ = [
     "MAX_TASK_DIM",
     "POSTURE_BOUND",
     "TASK_BOUND",
+    "ContentError",
     "as_float_array",
     "check_edge_result",
     "check_map_description",
@@ -40,8 +42,11 @@ __all__ = [
     "check_model",
     "check_name",
     "check_postures",
+    "exact_keys",
     "is_finite_number",
+    "is_int",
     "json_normalize",
+    "need",
     "short_repr",
 ]
 
@@ -337,3 +342,34 @@ def check_model(
         raise ModelMismatchError(
             f"{context} was built for {meta.describe_model()} but is used with model {other!r}: " + "; ".join(problems)
         )
+
+
+# --------------------------------------------------------------------------- content rules
+class ContentError(Exception):
+    """A content rule of a file or state broken; the message names the field.
+
+    Raised by the checks of :mod:`roadmap.state` and :mod:`roadmap.file_format`
+    (through :func:`need`), which turn it into a
+    :class:`~ngik_jax.RoadmapFileError` on load and an
+    :class:`~ngik_jax.InvalidParameterError` on save.
+    """
+
+
+def is_int(x: Any) -> bool:
+    """``x`` is a Python int, not a bool."""
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def need(ok: bool, field: str, expected: str, value: Any = ...) -> None:
+    """Raise :class:`ContentError` ``"{field} must be {expected}, got {value}"`` unless ``ok``."""
+    if not ok:
+        got = "" if value is ... else f", got {short_repr(value, 80)}"
+        raise ContentError(f"{field} must be {expected}{got}")
+
+
+def exact_keys(d: Any, keys: tuple[str, ...], field: str) -> None:
+    """``d`` (a mapping) has exactly ``keys``: a :class:`ContentError` names the first missing or the extra ones."""
+    missing = [k for k in keys if k not in d]
+    extra = sorted(str(k) for k in d if k not in keys)
+    need(not missing, f"{field}.{missing[0] if missing else ''}", "present")
+    need(not extra, field, f"a dict of {', '.join(keys)} only", extra)

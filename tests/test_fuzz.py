@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 import ngik_jax as nj
 from ngik_jax import costs, tasks
 from ngik_jax.errors import NGIKError
-from roadmap import Planner, Roadmap, load, load_checkpoint, save
+from roadmap import Planner, Roadmap, file_format, load, load_checkpoint, save
 from roadmap import io as rio
 
 FUZZ = settings(
@@ -300,9 +300,9 @@ def good_file():
 
 def repack(data: bytes, doc: bytes | None = None, payload: bytes | None = None) -> bytes:
     """A file with new content and a *valid* checksum: only the content checks can refuse it."""
-    hdr = rio._HEADER
+    hdr = file_format.HEADER
     magic, version, flags, n_doc, _n_pay = hdr.unpack_from(data)
-    body = data[rio._PREFIX :]
+    body = data[file_format.PREFIX :]
     doc = body[:n_doc] if doc is None else doc
     payload = body[n_doc:] if payload is None else payload
     header = hdr.pack(magic, version, flags, len(doc), len(payload))
@@ -350,8 +350,8 @@ json_junk = st.one_of(
 @FUZZ
 @given(seed=st.integers(0, 2**32 - 1), junk=json_junk)
 def test_rechecksummed_json_edits_load_whole_or_are_refused(good_file, tmp_path, seed, junk):
-    n_doc = rio._HEADER.unpack_from(good_file)[3]
-    doc = json.loads(good_file[rio._PREFIX : rio._PREFIX + n_doc])
+    n_doc = file_format.HEADER.unpack_from(good_file)[3]
+    doc = json.loads(good_file[file_format.PREFIX : file_format.PREFIX + n_doc])
     bad = mutate_json(doc, np.random.default_rng(seed), junk)
     p = tmp_path / "edited.trm"
     p.write_bytes(repack(good_file, doc=json.dumps(bad).encode()))
@@ -361,8 +361,8 @@ def test_rechecksummed_json_edits_load_whole_or_are_refused(good_file, tmp_path,
 @FUZZ
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8), cut=st.booleans())
 def test_rechecksummed_payload_edits_load_whole_or_are_refused(good_file, tmp_path, seed, n, cut):
-    n_doc = rio._HEADER.unpack_from(good_file)[3]
-    payload = bytearray(good_file[rio._PREFIX + n_doc :])
+    n_doc = file_format.HEADER.unpack_from(good_file)[3]
+    payload = bytearray(good_file[file_format.PREFIX + n_doc :])
     rng = np.random.default_rng(seed)
     if cut:
         payload = payload[: int(rng.integers(len(payload)))]
@@ -386,9 +386,9 @@ def test_random_bytes_are_never_a_map_or_a_checkpoint(tmp_path, data, prefix):
 def test_a_file_of_an_older_schema_says_which_version_it_is(good_file, tmp_path):
     for version in (0, rio.SCHEMA_VERSION + 1):
         p = tmp_path / "old.trm"
-        magic, _, flags, n_doc, n_pay = rio._HEADER.unpack_from(good_file)
-        header = rio._HEADER.pack(magic, version, flags, n_doc, n_pay)
-        body = good_file[rio._PREFIX :]
+        magic, _, flags, n_doc, n_pay = file_format.HEADER.unpack_from(good_file)
+        header = file_format.HEADER.pack(magic, version, flags, n_doc, n_pay)
+        body = good_file[file_format.PREFIX :]
         p.write_bytes(header + hashlib.sha256(header + body).digest() + body)
         with pytest.raises(nj.RoadmapFileError, match=f"schema version {version} is not supported"):
             load(p)

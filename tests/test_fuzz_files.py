@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 
 import ngik_jax as nj
 from ngik_jax.errors import NGIKError
-from roadmap import Planner, Roadmap, load, load_checkpoint, map_quality, save
+from roadmap import Planner, Roadmap, file_format, load, load_checkpoint, map_quality, save
 from roadmap import io as rio
 from roadmap.validate import POSTURE_BOUND
 
@@ -48,8 +48,8 @@ MOTORS = ("j0", "j1", "j2")
 # ------------------------------------------------------------------ the container, by hand
 def decode(data: bytes) -> tuple[bytes, int, list[list]]:
     """(magic, version, [[key, kind, value], ...]) of a file: what a crafted file can change."""
-    magic, version, _flags, n_doc, _n_pay = rio._HEADER.unpack_from(data)
-    body = data[rio._PREFIX :]
+    magic, version, _flags, n_doc, _n_pay = file_format.HEADER.unpack_from(data)
+    body = data[file_format.PREFIX :]
     doc = json.loads(body[:n_doc])
     payload = io.BytesIO(body[n_doc:])
     entries = []
@@ -72,7 +72,7 @@ def encode(magic: bytes, version: int, entries: list[list]) -> bytes:
                 a = np.array(str(value))
             np.lib.format.write_array(payload, a, allow_pickle=False)
     text = json.dumps({"entries": doc}, allow_nan=True).encode()
-    header = rio._HEADER.pack(magic, version, 0, len(text), len(payload.getvalue()))
+    header = file_format.HEADER.pack(magic, version, 0, len(text), len(payload.getvalue()))
     return header + hashlib.sha256(header + text + payload.getvalue()).digest() + text + payload.getvalue()
 
 
@@ -523,8 +523,8 @@ def test_crafted_entries_and_documents_are_refused(map_file, tmp_path):
     def refused(entries, message, doc=None):
         data = encode(magic, version, entries)
         if doc is not None:  # a whole document of our own
-            payload = data[rio._PREFIX + rio._HEADER.unpack_from(data)[3] :]
-            header = rio._HEADER.pack(magic, version, 0, len(doc), len(payload))
+            payload = data[file_format.PREFIX + file_format.HEADER.unpack_from(data)[3] :]
+            header = file_format.HEADER.pack(magic, version, 0, len(doc), len(payload))
             data = header + hashlib.sha256(header + doc + payload).digest() + doc + payload
         p.write_bytes(data)
         with pytest.raises(nj.RoadmapFileError, match=message):
@@ -557,7 +557,7 @@ def test_crafted_entries_and_documents_are_refused(map_file, tmp_path):
 
 
 def test_a_header_announcing_petabytes_is_refused_without_reading_them(tmp_path):
-    header = rio._HEADER.pack(rio.ROADMAP_MAGIC, 1, 0, 2**50, 2**50)
+    header = file_format.HEADER.pack(rio.ROADMAP_MAGIC, 1, 0, 2**50, 2**50)
     p = tmp_path / "huge.trm"
     p.write_bytes(header + bytes(32) + b"{}")
     with pytest.raises(

@@ -32,6 +32,7 @@ from roadmap import (
     Planner,
     Roadmap,
     densify,
+    file_safety,
     load,
     load_checkpoint,
     save,
@@ -274,7 +275,7 @@ def test_every_name_open_accepts_can_be_saved(tmp_path, name):
     assert load_checkpoint(path)["x"].tolist() == [0, 1, 2]
     assert others(tmp_path, name) == []
     fits = len(os.fsencode(f".{name}.0123456789ab.tmp")) <= 255
-    assert rio._temp_prefix(str(tmp_path), name) == (
+    assert file_safety._temp_prefix(str(tmp_path), name) == (
         f".{name}." if fits else f".trm-{hashlib.sha256(os.fsencode(name)).hexdigest()[:16]}."
     )
 

@@ -20,6 +20,7 @@ from roadmap import (
     CROSS,
     SCHEMA_VERSION,
     Roadmap,
+    file_format,
     load,
     load_checkpoint,
     roadmap_from_state,
@@ -28,6 +29,7 @@ from roadmap import (
     save_checkpoint,
 )
 from roadmap import io as rio
+from roadmap import state as roadmap_state
 
 MOTORS = ("torso_yaw", "l_shoulder", "l_elbow")
 
@@ -231,14 +233,14 @@ def test_valid_checksum_but_inconsistent_content_is_refused(tmp_path):
     state["edges"] = state["edges"].copy()
     state["edges"][0, 1] = 10_000  # no such node
     p = tmp_path / "bad_edges.trm"
-    rio._write_state(p, rio.ROADMAP_MAGIC, SCHEMA_VERSION, state)
+    file_format.write_state(p, rio.ROADMAP_MAGIC, SCHEMA_VERSION, state)
     with pytest.raises(
         RoadmapFileError, match=r"bad_edges.trm'.*invalid roadmap content: edges\[0\] = \[0, 10000\] must be node ids"
     ):
         load(p)
     state = roadmap_to_state(sample_roadmap())
     del state["costs"]
-    rio._write_state(p, rio.ROADMAP_MAGIC, SCHEMA_VERSION, state)
+    file_format.write_state(p, rio.ROADMAP_MAGIC, SCHEMA_VERSION, state)
     with pytest.raises(RoadmapFileError, match="invalid roadmap content: missing entry 'costs'"):
         load(p)
 
@@ -248,7 +250,7 @@ def test_an_array_header_overrunning_the_payload_is_refused(tmp_path):
     np.lib.format.write_array_header_1_0(payload, {"descr": "<f8", "fortran_order": False, "shape": (10**15,)})
     doc = b'{"entries": [{"key": "a", "kind": "array"}]}'
     n_payload = len(payload.getvalue())
-    header = rio._HEADER.pack(rio.CHECKPOINT_MAGIC, 1, 0, len(doc), n_payload)
+    header = file_format.HEADER.pack(rio.CHECKPOINT_MAGIC, 1, 0, len(doc), n_payload)
     body = doc + payload.getvalue()
     data = header + hashlib.sha256(header + body).digest() + body
     with pytest.raises(RoadmapFileError, match="overruns"):
@@ -262,7 +264,7 @@ def _versioned_file(tmp_path, version: int, state=None):
     state = dict(state or roadmap_to_state(sample_roadmap()))
     state["meta"] = {**state["meta"], "schema_version": version}
     p = tmp_path / f"v{version}.trm"
-    rio._write_state(p, rio.ROADMAP_MAGIC, version, state)
+    file_format.write_state(p, rio.ROADMAP_MAGIC, version, state)
     return p
 
 
@@ -290,7 +292,7 @@ def test_an_older_schema_is_migrated_when_a_migration_exists(tmp_path, monkeypat
         state["trials"] = np.zeros(n, np.int64)
         return state
 
-    monkeypatch.setitem(rio._MIGRATIONS, 0, migrate_0_to_1)
+    monkeypatch.setitem(roadmap_state.MIGRATIONS, 0, migrate_0_to_1)
     back = load(path)
     assert back.meta.schema_version == SCHEMA_VERSION
     np.testing.assert_array_equal(back.postures, rm.postures)
@@ -388,7 +390,7 @@ def test_checkpoint_refusals(tmp_path):
         load_checkpoint(write(tmp_path, bytes(data), "c2"))
     with pytest.raises(RoadmapFileError, match="truncated"):
         load_checkpoint(write(tmp_path, bytes(data[:-3]), "c3"))
-    header = rio._HEADER.pack(rio.CHECKPOINT_MAGIC, 9, 0, 2, 0)
+    header = file_format.HEADER.pack(rio.CHECKPOINT_MAGIC, 9, 0, 2, 0)
     body = b"{}"
     p = write(tmp_path, header + hashlib.sha256(header + body).digest() + body, "v9")
     with pytest.raises(RoadmapFileError, match="checkpoint format version 9"):
