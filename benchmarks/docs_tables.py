@@ -67,7 +67,10 @@ COST = (
 #: a solve: the cost and the search
 SOLVE = (*COST, "ngik_jax/solver.py", "ngik_jax/optimizers", "ngik_jax/polish.py", "ngik_jax/collection.py")
 #: a map build: a solve and the grower
-BUILD = (*SOLVE, *(f"roadmap/{m}.py" for m in ("grower", "graph", "maps", "predict", "settings", "spec", "checker")))
+BUILD = (
+    *SOLVE,
+    *(f"roadmap/{m}.py" for m in ("grower", "graph", "connect", "maps", "predict", "settings", "spec", "checker")),
+)
 #: a plan: the cost (edge checks) and the planner
 PLAN = (*COST, *(f"roadmap/{m}.py" for m in ("planner", "checker", "graph", "world_keys", "trajectory")))
 #: the first solve in a new process: a solve, the imports and the compilation cache

@@ -25,6 +25,7 @@ _SUBMODULES = frozenset(
         "build",
         "checker",
         "cli",
+        "connect",
         "console",
         "file_format",
         "file_safety",

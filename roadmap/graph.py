@@ -28,7 +28,6 @@ This module is pure NumPy/SciPy/networkx: it never imports jax.
 from __future__ import annotations
 
 import copy
-import math
 import numbers
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -49,6 +48,7 @@ from ngik_jax.errors import (
     unknown_name,
 )
 
+from . import connect
 from .validate import (
     MAX_COUNT,
     MAX_TASK_DIM,
@@ -57,7 +57,6 @@ from .validate import (
     as_float_array,
     check_edge_result,
     check_map_description,
-    check_max_length,
     check_model,
     check_name,
     check_postures,
@@ -778,8 +777,23 @@ class Roadmap:
         if not self._graph.has_edge(a, b):
             self._add_edges(np.array([[a, b]], np.int64))
 
-    def _check_and_add(self, pairs: np.ndarray, edge_ok: EdgeOk) -> int:
-        pairs = self._new_pairs(pairs)
+    def connect_pairs(self, pairs: Any, edge_ok: EdgeOk) -> int:
+        """Try candidate edges: those not yet in the graph go to ``edge_ok`` in ONE batched call, the free ones are added.
+
+        The primitive the connect strategies (:mod:`roadmap.connect`:
+        :meth:`connect_knn`, :meth:`connect_task_neighbours`,
+        :meth:`connect_maps`) end in; duplicates and self-loops among
+        ``pairs`` are dropped first.
+
+        Args:
+          pairs: (E, 2) node ids (checked by the caller: ids of this roadmap).
+          edge_ok: ``edge_ok(qa (E', n), qb (E', n)) -> bool (E',)``, True
+            where the straight segment is free; not called when no pair is new.
+
+        Returns:
+          The number of edges added.
+        """
+        pairs = self._new_pairs(np.asarray(pairs, np.int64).reshape(-1, 2))
         if len(pairs) == 0:
             return 0
         P = self.postures
@@ -792,22 +806,6 @@ class Roadmap:
         pairs = pairs[pairs[:, 0] != pairs[:, 1]]
         keep = [not self._graph.has_edge(a, b) for a, b in pairs.tolist()]
         return pairs[np.array(keep, bool)] if len(pairs) else pairs
-
-    def _knn_pairs(
-        self,
-        queries: np.ndarray,
-        map: str | None,
-        k: int,
-        max_length: float,
-        skip_self: bool,
-    ) -> np.ndarray:
-        """Candidate pairs (query, neighbour) within max_length."""
-        if len(queries) == 0:
-            return np.empty((0, 2), np.int64)
-        ids, d = self.nearest_config(self.postures[queries], k + skip_self, map=map)
-        a = np.broadcast_to(queries[:, None], ids.shape)
-        keep = (d <= max_length) & (ids != a)
-        return np.stack([a[keep], ids[keep]], axis=1)
 
     def connect_knn(
         self,
@@ -840,13 +838,7 @@ class Roadmap:
         Returns:
           The number of edges added.
         """
-        k = checks.check_int(k, "k", minimum=1)
-        max_length = check_max_length(max_length)
-        scope = self._scope(map)
-        queries = self._query_ids(nodes, scope, map)
-        if (len(self) if scope is None else len(scope)) < 2:
-            return 0
-        return self._check_and_add(self._knn_pairs(queries, map, k, max_length, True), edge_ok)
+        return connect.connect_knn(self, k, edge_ok, max_length, map, nodes=nodes)
 
     def connect_task_neighbours(
         self,
@@ -889,31 +881,7 @@ class Roadmap:
           >>> rm.connect_task_neighbours(3, free, "line", radius=1.5)   # 0-1, 1-2, and 3 to its nearest, 2
           3
         """
-        k = checks.check_int(k, "k", minimum=1)
-        max_length = check_max_length(max_length)
-        if not (isinstance(radius, numbers.Real) and math.isfinite(radius) and radius > 0):
-            raise InvalidParameterError(f"radius must be a finite number > 0, got {radius!r}")
-        scope = self.nodes_in_map(self._check_map(map))
-        queries = self._query_ids(nodes, scope, map)
-        if len(scope) < 2 or len(queries) == 0:
-            return 0
-        T = self._task_array(map)  # rows in the order of scope (ascending node ids)
-        ids, d = self.nearest_task(T[np.searchsorted(scope, queries)], k + 1, map)
-        a = np.broadcast_to(queries[:, None], ids.shape)
-        keep = (ids != a) & ((d <= radius) | (np.arange(ids.shape[1]) <= 1)[None])
-        pairs = np.stack([a[keep], ids[keep]], axis=1)
-        if len(pairs) and math.isfinite(max_length):
-            P = self.postures
-            pairs = pairs[np.linalg.norm(P[pairs[:, 0]] - P[pairs[:, 1]], axis=1) <= max_length]
-        return self._check_and_add(pairs, edge_ok)
-
-    def _query_ids(self, nodes, scope, map) -> np.ndarray:
-        if nodes is None:
-            return np.arange(len(self), dtype=np.int64) if scope is None else scope
-        ids = np.array([self.node_id(n) for n in nodes], np.int64)
-        if map is not None and not np.all(np.isin(ids, scope)):
-            raise InvalidParameterError(f"some of the nodes are not in map {map!r}")
-        return ids
+        return connect.connect_task_neighbours(self, k, edge_ok, map, radius=radius, max_length=max_length, nodes=nodes)
 
     def connect_maps(
         self,
@@ -950,15 +918,7 @@ class Roadmap:
           >>> rm.graph.edges[1, 2]["map"] == CROSS
           True
         """
-        k = checks.check_int(k, "k", minimum=1)
-        max_length = check_max_length(max_length)
-        wanted = self.meta.maps if maps is None else maps
-        names = [self._check_map(m) for m in wanted]
-        names = [m for m in dict.fromkeys(names) if len(self.nodes_in_map(m))]
-        pairs = [self._knn_pairs(self.nodes_in_map(a), b, k, max_length, False) for a in names for b in names if a != b]
-        if not pairs:
-            return 0
-        return self._check_and_add(np.concatenate(pairs), edge_ok)
+        return connect.connect_maps(self, k, edge_ok, max_length, maps=maps)
 
     # --------------------------------------------------------- whole graphs
     def validate_against(self, model_name: str, model_hash: str, motor_names: Sequence[str]) -> None:
