@@ -329,26 +329,36 @@ def _held_box(r) -> dict[str, Term]:
     return terms
 
 
-def box_vertical(*, spacing: float = 0.1) -> MapSpec:
-    """(d) Rotating the held box vertically: task = angle of the rod r_palm -> l_palm in the y-z plane (rad).
+def _box_rotation(name: str, axes: tuple[int, int], description: str, spacing: float) -> MapSpec:
+    """The held box rotated in one plane: the box maps (d) and (f), which differ in the plane only.
 
-    ``atan2(v_z, v_y)``: 0 with the box level, positive with the left hand higher.
+    The task is the angle of the rod ``r_palm -> l_palm`` in the plane of
+    world ``axes`` (``atan2(v[axes[1]], v[axes[0]])``, rad, in [-0.8, 0.8]),
+    with the box held (:func:`_held_box`) and its centre at :data:`BOX_CENTRE`.
     """
     r = _robot("box")
     terms = _held_box(r) | {"centre": midpoint_position(r, "l_palm", "r_palm", BOX_CENTRE)}
     return MapSpec(
-        "box_vertical",
+        name,
         r,
         compose(terms),
-        tasks.angle(r, "r_palm", "l_palm", axes=(1, 2)),
+        tasks.angle(r, "r_palm", "l_palm", axes=axes),
         (-0.8,),
         (0.8,),
         spacing,
         smoothness=0.3,
         scene="box",
         check_pairs=False,
-        description="held box rotated about the forward axis",
+        description=description,
     )
+
+
+def box_vertical(*, spacing: float = 0.1) -> MapSpec:
+    """(d) Rotating the held box vertically: task = angle of the rod r_palm -> l_palm in the y-z plane (rad).
+
+    ``atan2(v_z, v_y)``: 0 with the box level, positive with the left hand higher.
+    """
+    return _box_rotation("box_vertical", (1, 2), "held box rotated about the forward axis", spacing)
 
 
 def box_horizontal(*, spacing: float = 0.1) -> MapSpec:
@@ -356,21 +366,7 @@ def box_horizontal(*, spacing: float = 0.1) -> MapSpec:
 
     ``atan2(v_x, v_y)``: 0 with the box square to the robot, positive with the left hand forward.
     """
-    r = _robot("box")
-    terms = _held_box(r) | {"centre": midpoint_position(r, "l_palm", "r_palm", BOX_CENTRE)}
-    return MapSpec(
-        "box_horizontal",
-        r,
-        compose(terms),
-        tasks.angle(r, "r_palm", "l_palm", axes=(1, 0)),
-        (-0.8,),
-        (0.8,),
-        spacing,
-        smoothness=0.3,
-        scene="box",
-        check_pairs=False,
-        description="held box rotated about the vertical axis",
-    )
+    return _box_rotation("box_horizontal", (1, 0), "held box rotated about the vertical axis", spacing)
 
 
 def box_head(*, spacing: float = 0.02) -> MapSpec:
