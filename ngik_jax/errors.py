@@ -1,7 +1,8 @@
 """The library's exceptions: every failure a user can cause is one of these.
 
 All derive from :class:`NGIKError`, so ``except ngik_jax.NGIKError`` catches
-everything the library raises on purpose. Each subclass also derives from the
+everything the library raises on purpose (the roadmap's own errors, defined in
+:mod:`roadmap.errors`, too). Each subclass also derives from the
 closest built-in exception (``ValueError``, ``KeyError``...), so code written
 against the built-ins keeps working.
 """
@@ -17,9 +18,9 @@ __all__ = [
     "UnknownNameError",
     "ShapeError",
     "InvalidParameterError",
-    "RoadmapFileError",
-    "ModelMismatchError",
-    "PlanningError",
+    "RoadmapFileError",  # noqa: F822 - the roadmap's, served by __getattr__
+    "ModelMismatchError",  # noqa: F822
+    "PlanningError",  # noqa: F822
     "NGIKWarning",
     "SlowPathWarning",
     "HomeCollisionWarning",
@@ -51,16 +52,17 @@ class InvalidParameterError(NGIKError, ValueError):
     """A parameter is out of range: NaN, infinite, negative where it must not be..."""
 
 
-class RoadmapFileError(NGIKError, OSError):
-    """A roadmap or checkpoint file is truncated, corrupt, foreign or of another schema."""
+# the roadmap's errors live in roadmap.errors (roadmap depends on ngik_jax, not the reverse);
+# these names stay importable from here (and as ngik_jax.X) for code written before they moved
+_ROADMAP_ERRORS = frozenset({"RoadmapFileError", "ModelMismatchError", "PlanningError"})
 
 
-class ModelMismatchError(NGIKError, ValueError):
-    """A roadmap was built for another robot model than the one it is used with."""
+def __getattr__(name: str):
+    if name in _ROADMAP_ERRORS:
+        from roadmap import errors
 
-
-class PlanningError(NGIKError, RuntimeError):
-    """A planning query cannot be answered (empty map, unreachable goal...)."""
+        return getattr(errors, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class NGIKWarning(UserWarning):

@@ -27,6 +27,7 @@ _SUBMODULES = frozenset(
         "cli",
         "connect",
         "console",
+        "errors",
         "file_format",
         "file_safety",
         "graph",

@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ngik_jax.errors import ModelMismatchError, RoadmapFileError
-
 from . import io as rio
 from . import spec_file
 from .checker import EdgeChecker, map_checker
+from .errors import ModelMismatchError, RoadmapFileError
 from .graph import Roadmap
 from .grower import Grower
 from .maps import MAPS, map_spec

@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from ngik_jax.errors import InvalidParameterError, RoadmapFileError
+from ngik_jax.errors import InvalidParameterError
 
+from .errors import RoadmapFileError
 from .file_safety import write_locked
 from .validate import ContentError, exact_keys, json_normalize, need
 

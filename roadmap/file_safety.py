@@ -27,8 +27,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ngik_jax.errors import InvalidParameterError, RoadmapFileError
+from ngik_jax.errors import InvalidParameterError
 
+from .errors import RoadmapFileError
 from .validate import short_repr
 
 try:

@@ -39,16 +39,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ngik_jax import checks
-from ngik_jax.errors import (
-    InvalidParameterError,
-    PlanningError,
-    ShapeError,
-    UnknownNameError,
-    as_float64,
-    unknown_name,
-)
+from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError, as_float64, unknown_name
 
 from . import connect
+from .errors import PlanningError
 from .validate import (
     MAX_COUNT,
     MAX_TASK_DIM,

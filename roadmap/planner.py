@@ -31,13 +31,9 @@ import networkx as nx
 import numpy as np
 
 from ngik_jax import checks
-from ngik_jax.errors import (
-    InvalidParameterError,
-    PlanningError,
-    ShapeError,
-    UnknownNameError,
-)
+from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
 
+from .errors import PlanningError
 from .graph import Roadmap
 from .trajectory import (
     MAX_DENSE_POINTS,
@@ -175,7 +171,7 @@ class Planner:
       >>> Planner(rm, checker, k_connect=1).plan([0.0, 0.0], [1.0], map="line", world_key=(0.75, 0.05))
       Traceback (most recent call last):
       ...
-      ngik_jax.errors.PlanningError: no collision-free path to node 2 in this world: ...
+      roadmap.errors.PlanningError: no collision-free path to node 2 in this world: ...
     """
 
     def __init__(

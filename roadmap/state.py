@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ngik_jax.errors import InvalidParameterError, RoadmapFileError
+from ngik_jax.errors import InvalidParameterError
 
+from .errors import RoadmapFileError
 from .graph import CROSS, SCHEMA_VERSION, Roadmap, RoadmapMeta
 from .validate import (
     MAX_COUNT,

@@ -23,7 +23,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ngik_jax.errors import InvalidParameterError, ModelMismatchError, ShapeError
+from ngik_jax.errors import InvalidParameterError, ShapeError
+
+from .errors import ModelMismatchError
 
 if TYPE_CHECKING:
     from .graph import RoadmapMeta
