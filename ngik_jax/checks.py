@@ -13,6 +13,13 @@ The memory helpers estimate what a batched request needs and what the
 device (or the host) has, so that a request far beyond the machine is split
 into chunks or refused up front with the estimate, not killed half-way.
 
+This module is the bottom layer: it imports only :mod:`ngik_jax.errors` and
+NumPy (JAX inside the two functions that need it), so every other module,
+:mod:`ngik_jax.robot` and :mod:`ngik_jax.world` included, can import it.
+:func:`check_robot` and :func:`check_world` read the classes they check
+against from those modules once imported (:func:`_loaded_class`), never
+importing them.
+
 >>> from ngik_jax import checks
 >>> checks.check_int(3, "k", minimum=1), checks.check_float(0.5, "spacing", positive=True)
 (3, 0.5)
@@ -27,6 +34,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -174,11 +182,22 @@ def check_instance(value: Any, cls: type | tuple[type, ...], name: str, what: st
     return value
 
 
+def _loaded_class(module: str, name: str) -> type | tuple[()]:
+    """The class ``module.name`` once ``module`` is imported; before that, ``()`` (nothing is an instance of it).
+
+    A value can be an instance of a class only after the class's module ran,
+    so ``isinstance(value, _loaded_class(...))`` decides what an isinstance
+    against the imported class would, without this module importing the
+    modules that import it (:mod:`ngik_jax.robot`, :mod:`ngik_jax.world`).
+    """
+    return getattr(sys.modules.get(module), name, ())
+
+
 def check_robot(robot: Any, name: str = "robot") -> Any:
     """``robot``, checking it is a :class:`~ngik_jax.Robot` (what :func:`~ngik_jax.load_robot` returns)."""
-    from ngik_jax.robot import Robot
-
-    return check_instance(robot, Robot, name, "a ngik_jax.Robot (see ngik_jax.load_robot)")
+    return check_instance(
+        robot, _loaded_class("ngik_jax.robot", "Robot"), name, "a ngik_jax.Robot (see ngik_jax.load_robot)"
+    )
 
 
 def check_seed(seed: Any, name: str = "seed") -> int:
@@ -277,9 +296,7 @@ def check_world(robot: Any, world: Any, name: str = "world", *, lead: tuple[int,
         that are not unit quaternions.
       ShapeError: the wrong number of objects or batch size.
     """
-    from ngik_jax.world import World
-
-    if not isinstance(world, World):
+    if not isinstance(world, _loaded_class("ngik_jax.world", "World")):
         raise InvalidParameterError(
             f"{name} must be a ngik_jax.World (see ngik_jax.default_world and ngik_jax.move), "
             f"got {type(world).__name__}"
