@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from ngik_jax._cache import enable_compilation_cache
 from ngik_jax._cpu_pool import size_for_forced_devices as _size_cpu_pool
 from ngik_jax._lazy import attach as _attach
 
@@ -31,79 +30,13 @@ _size_cpu_pool()
 
 __version__ = "0.1.0"
 
-# submodules imported on first attribute access
-_SUBMODULES = frozenset(
-    {
-        "collection",
-        "contacts",
-        "convex",
-        "costs",
-        "errors",
-        "kinematics",
-        "loading",
-        "optimizers",
-        "polish",
-        "robot",
-        "robots",
-        "settings",
-        "sharding",
-        "solver",
-        "tasks",
-        "treefk",
-        "world",
-    }
-)
+# the public names and __all__ are the imports below, read on first use (ngik_jax._lazy);
+# every other submodule (ngik_jax.robot, ngik_jax.kinematics...) loads on first attribute access too
+__getattr__, __dir__ = _attach(__name__, __file__)
 
-# public name -> the submodule that defines it
-_NAMES = {
-    "Cost": "costs",
-    "CostValue": "costs",
-    "Term": "costs",
-    "compose": "costs",
-    "InvalidParameterError": "errors",
-    "ModelError": "errors",
-    "ModelMismatchError": "errors",
-    "NGIKError": "errors",
-    "PlanningError": "errors",
-    "RoadmapFileError": "errors",
-    "ShapeError": "errors",
-    "SlowPathWarning": "errors",
-    "HomeCollisionWarning": "errors",
-    "NGIKWarning": "errors",
-    "UnknownNameError": "errors",
-    "Poses": "kinematics",
-    "forward": "kinematics",
-    "make_forward": "kinematics",
-    "OPTIMIZERS": "optimizers",
-    "make_optimizer": "optimizers",
-    "minimize": "optimizers",
-    "ContactPairs": "robot",
-    "Coupling": "robot",
-    "Robot": "robot",
-    "RotationMotors": "robot",
-    "load_robot": "loading",
-    "PolishSettings": "polish",
-    "polish_settings": "polish",
-    "SearchSettings": "settings",
-    "StopSettings": "settings",
-    "BatchPlacement": "sharding",
-    "batch_mesh": "sharding",
-    "Problem": "solver",
-    "SolveResult": "solver",
-    "Solver": "solver",
-    "solve": "solver",
-    "TaskFn": "tasks",
-    "World": "world",
-    "default_world": "world",
-    "move": "world",
-}
-
-
-__getattr__, __dir__ = _attach("ngik_jax", _NAMES, _SUBMODULES)
-
-
-if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
+if TYPE_CHECKING:  # the public names, written once: what type checkers see, and the lazy table
     from ngik_jax import collection, costs, optimizers, polish, robots, sharding, tasks
+    from ngik_jax._cache import enable_compilation_cache
     from ngik_jax.costs import Cost, CostValue, Term, compose
     from ngik_jax.errors import (
         HomeCollisionWarning,
@@ -128,54 +61,3 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from ngik_jax.solver import Problem, Solver, SolveResult, solve
     from ngik_jax.tasks import TaskFn
     from ngik_jax.world import World, default_world, move
-
-__all__ = [
-    "OPTIMIZERS",
-    "BatchPlacement",
-    "ContactPairs",
-    "Cost",
-    "CostValue",
-    "Coupling",
-    "InvalidParameterError",
-    "ModelError",
-    "ModelMismatchError",
-    "NGIKError",
-    "PlanningError",
-    "PolishSettings",
-    "Poses",
-    "Problem",
-    "RoadmapFileError",
-    "Robot",
-    "RotationMotors",
-    "SearchSettings",
-    "ShapeError",
-    "SlowPathWarning",
-    "HomeCollisionWarning",
-    "NGIKWarning",
-    "SolveResult",
-    "Solver",
-    "StopSettings",
-    "TaskFn",
-    "Term",
-    "UnknownNameError",
-    "World",
-    "batch_mesh",
-    "collection",
-    "compose",
-    "costs",
-    "default_world",
-    "enable_compilation_cache",
-    "forward",
-    "load_robot",
-    "make_forward",
-    "make_optimizer",
-    "minimize",
-    "move",
-    "optimizers",
-    "polish",
-    "polish_settings",
-    "robots",
-    "sharding",
-    "solve",
-    "tasks",
-]

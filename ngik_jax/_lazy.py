@@ -1,30 +1,110 @@
 """Lazy package attributes (PEP 562), shared by ``ngik_jax`` and ``roadmap``.
 
-A package lists its public names with the submodule defining each, and its
-submodules; :func:`attach` returns the package's ``__getattr__`` and
-``__dir__``, which import a submodule only when one of its names is first used.
+A package writes its public names once, as the imports of its
+``if TYPE_CHECKING:`` block (what type checkers and IDEs read)::
+
+    __getattr__, __dir__ = attach(__name__, __file__)
+
+    if TYPE_CHECKING:
+        from . import maps                      # a public submodule
+        from .graph import Roadmap, RoadmapMeta  # public names and the submodule defining each
+
+:func:`attach` returns the package's ``__getattr__`` and ``__dir__``: a
+public name imports its submodule on first use, any other submodule loads as
+an attribute (``roadmap.grower``), and ``__all__`` is the block's names. The
+block is read (parsed from the package's ``__init__.py``) only when the
+first of these is asked for, so importing a package or one of its modules
+(``import roadmap.graph``) parses nothing.
 """
 
 from __future__ import annotations
 
 import importlib
 import sys
-from collections.abc import Callable, Mapping, Set
+from collections.abc import Callable
+from typing import NamedTuple
 
 
-def attach(package: str, names: Mapping[str, str], submodules: Set[str]) -> tuple[Callable, Callable]:
-    """``(__getattr__, __dir__)`` for ``package``: ``names`` maps a public name to its submodule."""
+class Exports(NamedTuple):
+    """What a package's ``if TYPE_CHECKING:`` block declares public."""
+
+    names: dict[str, tuple[str, str]]  # public name -> (submodule, its name there)
+    submodules: tuple[str, ...]  # public submodules
+    all: list[str]  # both, sorted: the package's __all__
+
+
+def read_exports(package: str, init_file: str) -> Exports:
+    """The public names of ``package``: the imports of the ``if TYPE_CHECKING:`` block of ``init_file``.
+
+    ``from . import a, b`` (or ``from package import a``) names public
+    submodules; ``from .mod import x, y as z`` (or ``from package.mod import
+    ...``) public names defined in ``mod`` (``z`` for ``y`` there).
+    """
+    import ast
+
+    with open(init_file, encoding="utf-8") as f:
+        tree = ast.parse(f.read(), init_file)
+    names: dict[str, tuple[str, str]] = {}
+    submodules: list[str] = []
+    blocks = [n for n in tree.body if isinstance(n, ast.If) and ast.unparse(n.test) == "TYPE_CHECKING"]
+    for node in (stmt for block in blocks for stmt in block.body):
+        if not isinstance(node, ast.ImportFrom):
+            raise ImportError(f"{init_file}: the TYPE_CHECKING block holds only 'from ... import' lines")
+        module = _relative(package, node)
+        for alias in node.names:
+            public = alias.asname or alias.name
+            if module is None:
+                submodules.append(public)
+            else:
+                names[public] = (module, alias.name)
+    return Exports(names, tuple(submodules), sorted({*names, *submodules}))
+
+
+def _relative(package: str, node) -> str | None:
+    """The submodule an import reads from, relative to ``package`` (None: the package itself)."""
+    module = node.module or ""
+    if node.level == 0:
+        if module != package and not module.startswith(package + "."):
+            raise ImportError(f"{package}: the TYPE_CHECKING block imports from another package, {module!r}")
+        module = module[len(package) + 1 :]
+    elif node.level != 1:
+        raise ImportError(f"{package}: the TYPE_CHECKING block imports from a parent package")
+    return module or None
+
+
+def attach(package: str, init_file: str) -> tuple[Callable, Callable]:
+    """``(__getattr__, __dir__)`` for ``package``, whose public names are the TYPE_CHECKING imports of ``init_file``."""
+    exports: list[Exports] = []
+
+    def read() -> Exports:
+        if not exports:
+            exports.append(read_exports(package, init_file))
+        return exports[0]
 
     def __getattr__(name: str):
-        if name in names:
-            value = getattr(importlib.import_module(f"{package}.{names[name]}"), name)
-            vars(sys.modules[package])[name] = value  # later lookups skip this hook
-            return value
-        if name in submodules:
-            return importlib.import_module(f"{package}.{name}")
-        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        module = sys.modules[package]
+        if name == "__all__":
+            value = read().all
+        elif name in read().names:
+            submodule, attr = read().names[name]
+            value = getattr(importlib.import_module(f"{package}.{submodule}"), attr)
+        elif not name.startswith("_"):
+            try:
+                return importlib.import_module(f"{package}.{name}")
+            except ModuleNotFoundError as e:
+                if e.name != f"{package}.{name}":  # a submodule failing to import: say so
+                    raise
+                raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
+        else:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        vars(module)[name] = value  # later lookups skip this hook
+        return value
 
     def __dir__() -> list[str]:
-        return sorted(set(vars(sys.modules[package])) | set(submodules) | set(names))
+        import pkgutil
+
+        module = sys.modules[package]
+        found = {m.name for m in pkgutil.iter_modules(module.__path__) if not m.name.startswith("_")}
+        return sorted(set(vars(module)) | set(read().all) | found)
 
     return __getattr__, __dir__
