@@ -69,10 +69,16 @@ SOLVE = (*COST, "ngik_jax/solver.py", "ngik_jax/optimizers", "ngik_jax/polish.py
 #: a map build: a solve and the grower
 BUILD = (
     *SOLVE,
-    *(f"roadmap/{m}.py" for m in ("grower", "graph", "connect", "maps", "predict", "settings", "spec", "checker")),
+    *(f"roadmap/growing/{m}.py" for m in ("grower", "maps", "predict", "settings", "spec")),
+    *(f"roadmap/storing/{m}.py" for m in ("graph", "connect")),
+    "roadmap/planning/checker.py",
 )
 #: a plan: the cost (edge checks) and the planner
-PLAN = (*COST, *(f"roadmap/{m}.py" for m in ("planner", "checker", "graph", "world_keys", "trajectory")))
+PLAN = (
+    *COST,
+    *(f"roadmap/planning/{m}.py" for m in ("planner", "checker", "world_keys", "trajectory")),
+    "roadmap/storing/graph.py",
+)
 #: the first solve in a new process: a solve, the imports and the compilation cache
 FIRST = (*SOLVE, "ngik_jax/__init__.py", "ngik_jax/_cache.py", "ngik_jax/_lazy.py")
 
@@ -683,7 +689,7 @@ def _any_real_robots(r):
 
 RQ = "docs/roadmap_quality.md"
 #: a map's quality: the build (a solve, the grower, the map functions) and the plan across it
-QUALITY = (*BUILD, *PLAN[len(COST) :], "roadmap/quality.py")
+QUALITY = (*BUILD, *PLAN[len(COST) :], "roadmap/looking/quality.py")
 
 
 def _f(v, spec=".2f") -> str:

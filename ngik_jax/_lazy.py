@@ -87,7 +87,11 @@ def attach(package: str, init_file: str) -> tuple[Callable, Callable]:
             value = read().all
         elif name in read().names:
             submodule, attr = read().names[name]
-            value = getattr(importlib.import_module(f"{package}.{submodule}"), attr)
+            parent = importlib.import_module(f"{package}.{submodule}")
+            try:
+                value = getattr(parent, attr)
+            except AttributeError:  # from .folder import module: a module not imported yet
+                value = importlib.import_module(f"{package}.{submodule}.{attr}")
         elif not name.startswith("_"):
             try:
                 return importlib.import_module(f"{package}.{name}")

@@ -57,7 +57,7 @@ _NUMBERS = re.compile(r"^-\d*\.?\d+(e[-+]?\d+)?(,\s*-?\d*\.?\d+(e[-+]?\d+)?)*$",
 
 def __getattr__(name: str):
     if name == "grow_settings":  # its old home: the library's is roadmap.build.grow_settings
-        from roadmap.build import grow_settings
+        from roadmap.growing.build import grow_settings
 
         return grow_settings
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -237,7 +237,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _build(name: str, args: argparse.Namespace, **kw):
-    from roadmap.build import build_map
+    from roadmap.growing.build import build_map
 
     kw = dict(nodes=args.nodes, seed=args.seed, resume=args.resume, preset=args.preset, connect_k=args.connect_k) | kw
     return build_map(name, Path(args.out), hooks=console.build_hooks(not args.quiet), **kw)
@@ -276,7 +276,7 @@ def _world(robot, moves: Sequence[Sequence[str]]):
 
 def _plan(rm, name: str, robot, checker, world, start, goal, progress: bool):
     """A* with lazy edge checks to a task-space goal, in ``world``."""
-    from roadmap.planner import Planner
+    from roadmap.planning.planner import Planner
 
     key = checker.register(world)
     edges = console.with_bar(checker, checker, progress, "checking path edges")
@@ -284,7 +284,7 @@ def _plan(rm, name: str, robot, checker, world, start, goal, progress: bool):
 
 
 def _draw_plan(rm, name: str, robot, plan, world, goal, out: Path, cameras: list, progress: bool) -> dict:
-    from roadmap.render import draw_plan
+    from roadmap.looking.render import draw_plan
 
     with console.reporting(progress, "rendering", "picture") as report:
         return draw_plan(
@@ -300,10 +300,10 @@ def _print_pictures(pics: dict) -> None:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     with console.quiet_imports():
-        from roadmap import spec_file
-        from roadmap.build import open_map
-        from roadmap.planner import check_task_point, start_posture
-        from roadmap.quality import plan_report
+        from roadmap.growing import spec_file
+        from roadmap.growing.build import open_map
+        from roadmap.looking.quality import plan_report
+        from roadmap.planning.planner import check_task_point, start_posture
     opened = open_map(args.mapfile, args.map, how="pick one with --map")
     rm, robot, name = opened.roadmap, opened.robot, opened.map
     goal = np.asarray(args.goal, np.float64)
@@ -320,9 +320,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 def _cmd_render(args: argparse.Namespace) -> int:
     with console.quiet_imports():
-        from roadmap import spec_file
-        from roadmap.build import open_map
-        from roadmap.render import draw_map
+        from roadmap.growing import spec_file
+        from roadmap.growing.build import open_map
+        from roadmap.looking.render import draw_map
     opened = open_map(args.mapfile, args.map, every=True)
     rm, robot = opened.roadmap, opened.robot
     camera = spec_file.cameras(robot, args.camera, rm.meta.info.get("trm"))[0]  # a wrong one: refused before drawing
@@ -338,7 +338,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_maps(args: argparse.Namespace) -> int:
     with console.quiet_imports():
-        from roadmap import maps
+        from roadmap.growing import maps
     for name, fn in maps.MAPS.items():
         doc = (inspect.getdoc(fn) or "").splitlines()
         print(f"{name:16s}{doc[0] if doc else ''}")
@@ -361,9 +361,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with console.quiet_imports():
         from ngik_jax.errors import NGIKError
-        from roadmap import spec_file
-        from roadmap.planner import far_goals, plan_first
-        from roadmap.quality import plan_report
+        from roadmap.growing import spec_file
+        from roadmap.looking.quality import plan_report
+        from roadmap.planning.planner import far_goals, plan_first
     out, progress = Path(args.out), not args.quiet
     args.resume, args.preset, args.connect_k, args.nodes = False, "cpu", 12, _demo_nodes(args.nodes)
     b = _build(DEMO_MAP, args, map_args={"spacing": DEMO_SPACING}, time_budget_s=150.0)

@@ -109,7 +109,7 @@ def build_hooks(enabled: bool = True, message: Callable[[str], Any] | None = say
     """:class:`~roadmap.build.BuildHooks` drawing ``trm build``'s bars: a ticking one
     while the first round compiles, the grower's per round, one while the nodes are
     joined; ``message`` gets the build's one-line announcement."""
-    from .build import BuildHooks
+    from .growing.build import BuildHooks
 
     def first_round() -> contextlib.ExitStack:
         bar = progress_bar(

@@ -30,8 +30,9 @@ from hypothesis import strategies as st
 import ngik_jax as nj
 from ngik_jax import costs, tasks
 from ngik_jax.errors import NGIKError
-from roadmap import Planner, Roadmap, file_format, load, load_checkpoint, save
+from roadmap import Planner, Roadmap, load, load_checkpoint, save
 from roadmap import io as rio
+from roadmap.storing import file_format
 
 FUZZ = settings(
     max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]

@@ -30,8 +30,9 @@ from hypothesis import strategies as st
 
 import ngik_jax as nj
 from ngik_jax.errors import NGIKError
-from roadmap import Planner, Roadmap, file_format, load, load_checkpoint, map_quality, save
+from roadmap import Planner, Roadmap, load, load_checkpoint, map_quality, save
 from roadmap import io as rio
+from roadmap.storing import file_format
 from roadmap.validate import POSTURE_BOUND
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

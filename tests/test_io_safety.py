@@ -32,7 +32,6 @@ from roadmap import (
     Planner,
     Roadmap,
     densify,
-    file_safety,
     load,
     load_checkpoint,
     save,
@@ -41,6 +40,7 @@ from roadmap import (
 )
 from roadmap import io as rio
 from roadmap.cli import main
+from roadmap.storing import file_safety
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _grow_script import grower as make_grower
@@ -87,7 +87,7 @@ for name in ("ngik_jax", "roadmap"):
 HOLD = (
     LIGHT
     + """
-from roadmap import io
+from roadmap.storing import io
 lock = io.output_lock(sys.argv[1])
 lock.__enter__()
 print("held", flush=True)
@@ -211,8 +211,8 @@ KILLED_SAVE = (
     + """
 import os, time
 import numpy as np
-from roadmap import io
-from roadmap.graph import Roadmap
+from roadmap.storing import io
+from roadmap.storing.graph import Roadmap
 rm = Roadmap(("a", "b"))
 rm.add_map("m", task_dim=1)
 rm.add_nodes(np.zeros((1000, 2)), np.zeros((1000, 1)), np.zeros(1000))

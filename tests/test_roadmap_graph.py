@@ -368,7 +368,8 @@ def test_host_side_modules_do_not_import_jax():
     import ast
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for name in ("graph", "io", "planner", "trajectory"):
+    host = ("storing/graph", "storing/connect", "storing/io", "storing/state", "storing/file_format")
+    for name in (*host, "storing/file_safety", "storing/validate", "planning/planner", "planning/trajectory"):
         tree = ast.parse(open(os.path.join(root, "roadmap", f"{name}.py")).read())
         imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         imported |= {(n.module or "").split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}

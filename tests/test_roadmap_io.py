@@ -20,7 +20,6 @@ from roadmap import (
     CROSS,
     SCHEMA_VERSION,
     Roadmap,
-    file_format,
     load,
     load_checkpoint,
     roadmap_from_state,
@@ -29,7 +28,8 @@ from roadmap import (
     save_checkpoint,
 )
 from roadmap import io as rio
-from roadmap import state as roadmap_state
+from roadmap.storing import file_format
+from roadmap.storing import state as roadmap_state
 
 MOTORS = ("torso_yaw", "l_shoulder", "l_elbow")
 

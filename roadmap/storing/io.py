@@ -23,7 +23,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .errors import RoadmapFileError
+from ..errors import RoadmapFileError
 from .file_format import CHECKPOINT_MAGIC, CHECKPOINT_VERSION, ROADMAP_MAGIC, read_state, write_state
 from .file_safety import check_path, output_lock
 from .graph import SCHEMA_VERSION, Roadmap

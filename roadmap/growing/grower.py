@@ -58,10 +58,10 @@ from ngik_jax.kinematics import forward
 from ngik_jax.solver import Problem, Solver
 from ngik_jax.world import default_world
 
-from .checker import EdgeChecker, map_checker
-from .errors import RoadmapFileError
-from .graph import Roadmap
-from .io import (
+from ..errors import RoadmapFileError
+from ..planning.checker import EdgeChecker, map_checker
+from ..storing.graph import Roadmap
+from ..storing.io import (
     check_counter,
     check_json_record,
     check_nodes,
@@ -72,10 +72,10 @@ from .io import (
     roadmap_to_state,
     save_checkpoint,
 )
+from ..storing.validate import check_model
 from .predict import extrapolate_postures, free_spots, lattice_targets
 from .settings import MAX_NEIGHBOURS, STOP_FIELDS, GrowSettings, GrowStats
 from .spec import BOX_INSET, BUILD_TERM, MapSpec, map_building_params, map_building_term
-from .validate import check_model
 
 __all__ = [
     "GrowInterrupted",

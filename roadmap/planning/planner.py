@@ -33,15 +33,15 @@ import numpy as np
 from ngik_jax import checks
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
 
-from .errors import PlanningError
-from .graph import Roadmap
+from ..errors import PlanningError
+from ..storing.graph import Roadmap
+from ..storing.validate import as_float_array, check_edge_result, check_postures
 from .trajectory import (
     MAX_DENSE_POINTS,
     densify,
     joint_limits_vector,
     time_parameterize,
 )
-from .validate import as_float_array, check_edge_result, check_postures
 from .world_keys import world_key_from_arrays
 
 __all__ = [

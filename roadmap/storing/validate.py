@@ -25,7 +25,7 @@ import numpy as np
 
 from ngik_jax.errors import InvalidParameterError, ShapeError
 
-from .errors import ModelMismatchError
+from ..errors import ModelMismatchError
 
 if TYPE_CHECKING:
     from .graph import RoadmapMeta

@@ -41,8 +41,8 @@ from scipy.spatial import cKDTree
 from ngik_jax import checks
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError, as_float64, unknown_name
 
+from ..errors import PlanningError
 from . import connect
-from .errors import PlanningError
 from .validate import (
     MAX_COUNT,
     MAX_TASK_DIM,

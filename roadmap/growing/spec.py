@@ -24,7 +24,7 @@ from ngik_jax.errors import InvalidParameterError, ShapeError
 from ngik_jax.tasks import TaskFn
 from ngik_jax.world import World
 
-from .validate import TASK_BOUND
+from ..storing.validate import TASK_BOUND
 
 __all__ = [
     "BOX_INSET",

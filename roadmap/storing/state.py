@@ -25,7 +25,7 @@ import numpy as np
 
 from ngik_jax.errors import InvalidParameterError
 
-from .errors import RoadmapFileError
+from ..errors import RoadmapFileError
 from .graph import CROSS, SCHEMA_VERSION, Roadmap, RoadmapMeta
 from .validate import (
     MAX_COUNT,

@@ -45,7 +45,7 @@ from scipy.spatial import cKDTree
 
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
 
-from .graph import Roadmap
+from ..storing.graph import Roadmap
 
 __all__ = [
     "LONG_EDGE_SPACINGS",
@@ -284,7 +284,7 @@ def _coverage(desc: dict[str, Any], T: np.ndarray, d: float) -> float:
     lo, hi = task.get("lower"), task.get("upper")
     if lo is None or hi is None or not math.isfinite(d) or d <= 0:
         return float("nan")
-    from .grower import probe_points  # the grower's own coverage grid
+    from ..growing.grower import probe_points  # the grower's own coverage grid
 
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     if lo.shape != (T.shape[1],) or hi.shape != lo.shape:

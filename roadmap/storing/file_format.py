@@ -39,7 +39,7 @@ import numpy as np
 
 from ngik_jax.errors import InvalidParameterError
 
-from .errors import RoadmapFileError
+from ..errors import RoadmapFileError
 from .file_safety import write_locked
 from .validate import ContentError, exact_keys, json_normalize, need
 

@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
 
-from .graph import Roadmap
+from ..storing.graph import Roadmap
 
 __all__ = ["plot_map"]
 

@@ -300,7 +300,7 @@ def cameras(robot, camera: str, info: dict | None = None) -> list:
       UnknownNameError: a camera the model does not have; the message lists
         the model's cameras and ``free``.
     """
-    from .render import FREE_CAMERA, camera_id
+    from ..looking.render import FREE_CAMERA, camera_id
 
     m = robot.mj_model
     if camera != "both":

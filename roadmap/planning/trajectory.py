@@ -26,7 +26,7 @@ import numpy as np
 
 from ngik_jax.errors import InvalidParameterError, ShapeError, as_float64
 
-from .validate import as_float_array
+from ..storing.validate import as_float_array
 
 __all__ = ["MAX_DENSE_POINTS", "densify", "joint_limits_vector", "time_parameterize"]
 

@@ -27,14 +27,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import io as rio
+from ..errors import ModelMismatchError, RoadmapFileError
+from ..looking.plot import plot_map
+from ..planning.checker import EdgeChecker, map_checker
+from ..storing import io as rio
+from ..storing.graph import Roadmap
 from . import spec_file
-from .checker import EdgeChecker, map_checker
-from .errors import ModelMismatchError, RoadmapFileError
-from .graph import Roadmap
 from .grower import Grower
 from .maps import MAPS, map_spec
-from .plot import plot_map
 from .settings import GrowSettings, GrowStats
 from .spec import MapSpec
 
@@ -130,7 +130,7 @@ class BuiltMap:
     def summary(self) -> str:
         """What ``trm build`` prints of the build: a line of its figures, and the
         map's quality (:meth:`MapQuality.headline <roadmap.quality.MapQuality.headline>`) from three nodes."""
-        from .quality import map_quality
+        from ..looking.quality import map_quality
 
         rm, st, name = self.roadmap, self.stats, self.spec.name
         n = len(rm.nodes_in_map(name))

@@ -29,7 +29,7 @@ from typing import Any
 
 from ngik_jax.errors import InvalidParameterError
 
-from .errors import RoadmapFileError
+from ..errors import RoadmapFileError
 from .validate import short_repr
 
 try:

@@ -20,7 +20,7 @@ from ngik_jax.optimizers import MAX_EVALS
 from ngik_jax.polish import PolishSettings, polish_settings
 from ngik_jax.settings import SearchSettings, StopSettings
 
-from .validate import MAX_COUNT
+from ..storing.validate import MAX_COUNT
 
 __all__ = ["MAX_NEIGHBOURS", "STOP_FIELDS", "GrowSettings", "GrowStats"]
 
