@@ -22,15 +22,18 @@ from __future__ import annotations
 import importlib
 import sys
 from collections.abc import Callable
-from typing import NamedTuple
 
 
-class Exports(NamedTuple):
-    """What a package's ``if TYPE_CHECKING:`` block declares public."""
+class Exports:
+    """What a package's ``if TYPE_CHECKING:`` block declares public (a plain class: a NamedTuple's
+    creation would cost the package's import a quarter of a millisecond)."""
 
-    names: dict[str, tuple[str, str]]  # public name -> (submodule, its name there)
-    submodules: tuple[str, ...]  # public submodules
-    all: list[str]  # both, sorted: the package's __all__
+    __slots__ = ("names", "submodules", "all")
+
+    def __init__(self, names: dict[str, tuple[str, str]], submodules: tuple[str, ...]) -> None:
+        self.names = names  # public name -> (submodule, its name there)
+        self.submodules = submodules  # public submodules
+        self.all = sorted({*names, *submodules})  # both: the package's __all__
 
 
 def read_exports(package: str, init_file: str) -> Exports:
@@ -57,7 +60,7 @@ def read_exports(package: str, init_file: str) -> Exports:
                 submodules.append(public)
             else:
                 names[public] = (module, alias.name)
-    return Exports(names, tuple(submodules), sorted({*names, *submodules}))
+    return Exports(names, tuple(submodules))
 
 
 def _relative(package: str, node) -> str | None:
@@ -82,9 +85,13 @@ def attach(package: str, init_file: str) -> tuple[Callable, Callable]:
         return exports[0]
 
     def __getattr__(name: str):
+        from importlib.machinery import PathFinder  # here, not at the top: importing the package stays cheap
+
         module = sys.modules[package]
         if name == "__all__":
             value = read().all
+        elif not name.startswith("_") and PathFinder.find_spec(f"{package}.{name}", module.__path__):
+            return importlib.import_module(f"{package}.{name}")  # a submodule: no need to read the block
         elif name in read().names:
             submodule, attr = read().names[name]
             parent = importlib.import_module(f"{package}.{submodule}")
@@ -92,13 +99,6 @@ def attach(package: str, init_file: str) -> tuple[Callable, Callable]:
                 value = getattr(parent, attr)
             except AttributeError:  # from .folder import module: a module not imported yet
                 value = importlib.import_module(f"{package}.{submodule}.{attr}")
-        elif not name.startswith("_"):
-            try:
-                return importlib.import_module(f"{package}.{name}")
-            except ModuleNotFoundError as e:
-                if e.name != f"{package}.{name}":  # a submodule failing to import: say so
-                    raise
-                raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
         else:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         vars(module)[name] = value  # later lookups skip this hook
