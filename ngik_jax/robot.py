@@ -472,10 +472,12 @@ def _body_name(m: mujoco.MjModel, b: int) -> str:
 
 
 def short_list(labels: list[str], k: int = 6) -> str:
+    """The first ``k`` labels, comma-separated, and how many more (for messages)."""
     return ", ".join(labels[:k]) + (f" and {len(labels) - k} more" if len(labels) > k else "")
 
 
 def penetrating_text(pairs: Sequence[str]) -> str:
+    """``"N contact pairs penetrate (a, b...)"``: what messages say of pairs in collision."""
     n = len(pairs)
     return f"{n} contact pair{' penetrates' if n == 1 else 's penetrate'} ({short_list(list(pairs), 4)})"
 
