@@ -6,6 +6,14 @@ SciPy and networkx; the grower and the edge checker run their NGIK solves and
 collision checks on the device through :mod:`ngik_jax`. ``roadmap`` depends
 on ``ngik_jax``, never the reverse.
 
+The folders follow the data: :mod:`roadmap.growing` (what map to grow and
+how, the grower, the build end to end), :mod:`roadmap.storing` (the graph,
+its connect strategies, its files), :mod:`roadmap.planning` (edge checks in
+the current world, A*, timing) and :mod:`roadmap.looking` (quality figures,
+plots, pictures); the ``trm`` command (``cli``, ``console``) and the errors
+sit at the top. Every module keeps its short path too (``roadmap.grower``,
+``roadmap.io``...: the same module object, from ``_compat/``).
+
 Importing the package imports none of its modules: they load on first use
 (``roadmap.Planner``, ``roadmap.grower``...), so the host-only modules
 (:mod:`roadmap.graph`, :mod:`roadmap.validate`, :mod:`roadmap.io`,
@@ -16,116 +24,30 @@ without JAX, and ``trm --help`` starts fast.
 
 from __future__ import annotations
 
+import os as _os
 from typing import TYPE_CHECKING
 
 from ngik_jax._lazy import attach as _attach
 
-_SUBMODULES = frozenset(
-    {
-        "build",
-        "checker",
-        "cli",
-        "console",
-        "graph",
-        "grower",
-        "io",
-        "maps",
-        "planner",
-        "plot",
-        "predict",
-        "quality",
-        "render",
-        "settings",
-        "spec",
-        "spec_file",
-        "trajectory",
-        "validate",
-        "world_keys",
-    }
-)
+# the modules' short paths (roadmap.grower for roadmap.growing.grower...), see _compat/__init__.py
+__path__.append(_os.path.join(_os.path.dirname(__file__), "_compat"))
 
-# public name -> the module that defines it
-_NAMES = {
-    "BuildHooks": "build",
-    "BuiltMap": "build",
-    "OpenedMap": "build",
-    "build_map": "build",
-    "open_map": "build",
-    "EdgeChecker": "checker",
-    "map_checker": "checker",
-    "segment_points": "checker",
-    "world_key": "checker",
-    "CROSS": "graph",
-    "SCHEMA_VERSION": "graph",
-    "EdgeOk": "graph",
-    "Roadmap": "graph",
-    "RoadmapMeta": "graph",
-    "GrowSettings": "settings",
-    "Grower": "grower",
-    "GrowStats": "settings",
-    "MapSpec": "spec",
-    "grow": "grower",
-    "map_building_term": "spec",
-    "CHECKPOINT_VERSION": "io",
-    "load": "io",
-    "load_checkpoint": "io",
-    "output_lock": "io",
-    "roadmap_from_state": "io",
-    "roadmap_to_state": "io",
-    "save": "io",
-    "save_checkpoint": "io",
-    "MAPS": "maps",
-    "map_spec": "maps",
-    "far_goals": "planner",
-    "far_nodes": "planner",
-    "plan_first": "planner",
-    "start_posture": "planner",
-    "EdgeCheckFn": "planner",
-    "Plan": "planner",
-    "Planner": "planner",
-    "PlanStats": "planner",
-    "world_key_from_arrays": "world_keys",
-    "MapQuality": "quality",
-    "PlanQuality": "quality",
-    "map_quality": "quality",
-    "plan_quality": "quality",
-    "map_plan_quality": "quality",
-    "plan_report": "quality",
-    "spread_points": "quality",
-    "task_frame_position": "quality",
-    "draw_map": "render",
-    "draw_plan": "render",
-    "animate": "render",
-    "plot_map": "plot",
-    "render_postures": "render",
-    "densify": "trajectory",
-    "time_parameterize": "trajectory",
-}
+# the public names and __all__ are the imports below, read on first use (ngik_jax._lazy);
+# every other module (roadmap.grower, roadmap.cli...) loads on first attribute access too
+__getattr__, __dir__ = _attach(__name__, __file__)
 
-
-__getattr__, __dir__ = _attach("roadmap", _NAMES, _SUBMODULES)
-
-
-if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
-    from . import build, console, maps, render
-    from .build import BuildHooks, BuiltMap, OpenedMap, build_map, open_map
-    from .checker import EdgeChecker, map_checker, segment_points, world_key
-    from .graph import CROSS, SCHEMA_VERSION, EdgeOk, Roadmap, RoadmapMeta
-    from .grower import Grower, grow
-    from .io import (
-        CHECKPOINT_VERSION,
-        load,
-        load_checkpoint,
-        output_lock,
-        roadmap_from_state,
-        roadmap_to_state,
-        save,
-        save_checkpoint,
-    )
-    from .maps import MAPS, map_spec
-    from .planner import EdgeCheckFn, Plan, Planner, PlanStats, far_goals, far_nodes, plan_first, start_posture
-    from .plot import plot_map
-    from .quality import (
+if TYPE_CHECKING:  # the public names, written once: what type checkers see, and the lazy table
+    from . import console
+    from .errors import ModelMismatchError, PlanningError, RoadmapFileError
+    from .growing import build, maps
+    from .growing.build import BuildHooks, BuiltMap, OpenedMap, build_map, open_map
+    from .growing.grower import Grower, grow
+    from .growing.maps import MAPS, map_spec
+    from .growing.settings import GrowSettings, GrowStats
+    from .growing.spec import MapSpec, map_building_term
+    from .looking import render
+    from .looking.plot import plot_map
+    from .looking.quality import (
         MapQuality,
         PlanQuality,
         map_plan_quality,
@@ -135,69 +57,19 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         spread_points,
         task_frame_position,
     )
-    from .render import animate, draw_map, draw_plan, render_postures
-    from .settings import GrowSettings, GrowStats
-    from .spec import MapSpec, map_building_term
-    from .trajectory import densify, time_parameterize
-    from .world_keys import world_key_from_arrays
-
-__all__ = [
-    "CHECKPOINT_VERSION",
-    "CROSS",
-    "MAPS",
-    "SCHEMA_VERSION",
-    "BuildHooks",
-    "BuiltMap",
-    "EdgeCheckFn",
-    "EdgeChecker",
-    "EdgeOk",
-    "GrowSettings",
-    "GrowStats",
-    "Grower",
-    "MapQuality",
-    "MapSpec",
-    "OpenedMap",
-    "Plan",
-    "PlanQuality",
-    "PlanStats",
-    "Planner",
-    "Roadmap",
-    "RoadmapMeta",
-    "animate",
-    "build",
-    "build_map",
-    "console",
-    "densify",
-    "draw_map",
-    "draw_plan",
-    "far_goals",
-    "far_nodes",
-    "grow",
-    "load",
-    "load_checkpoint",
-    "map_building_term",
-    "map_checker",
-    "map_plan_quality",
-    "map_quality",
-    "map_spec",
-    "maps",
-    "open_map",
-    "output_lock",
-    "plan_first",
-    "plan_quality",
-    "plan_report",
-    "plot_map",
-    "render",
-    "render_postures",
-    "roadmap_from_state",
-    "roadmap_to_state",
-    "save",
-    "save_checkpoint",
-    "segment_points",
-    "spread_points",
-    "start_posture",
-    "task_frame_position",
-    "time_parameterize",
-    "world_key",
-    "world_key_from_arrays",
-]
+    from .looking.render import animate, draw_map, draw_plan, render_postures
+    from .planning.checker import EdgeChecker, map_checker, segment_points, world_key
+    from .planning.planner import EdgeCheckFn, Plan, Planner, PlanStats, far_goals, far_nodes, plan_first, start_posture
+    from .planning.trajectory import densify, time_parameterize
+    from .planning.world_keys import world_key_from_arrays
+    from .storing.graph import CROSS, SCHEMA_VERSION, EdgeOk, Roadmap, RoadmapMeta
+    from .storing.io import (
+        CHECKPOINT_VERSION,
+        load,
+        load_checkpoint,
+        output_lock,
+        roadmap_from_state,
+        roadmap_to_state,
+        save,
+        save_checkpoint,
+    )

@@ -40,6 +40,7 @@ from roadmap import (
 )
 from roadmap import io as rio
 from roadmap.cli import main
+from roadmap.storing import file_safety
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _grow_script import grower as make_grower
@@ -86,7 +87,7 @@ for name in ("ngik_jax", "roadmap"):
 HOLD = (
     LIGHT
     + """
-from roadmap import io
+from roadmap.storing import io
 lock = io.output_lock(sys.argv[1])
 lock.__enter__()
 print("held", flush=True)
@@ -210,8 +211,8 @@ KILLED_SAVE = (
     + """
 import os, time
 import numpy as np
-from roadmap import io
-from roadmap.graph import Roadmap
+from roadmap.storing import io
+from roadmap.storing.graph import Roadmap
 rm = Roadmap(("a", "b"))
 rm.add_map("m", task_dim=1)
 rm.add_nodes(np.zeros((1000, 2)), np.zeros((1000, 1)), np.zeros(1000))
@@ -274,7 +275,7 @@ def test_every_name_open_accepts_can_be_saved(tmp_path, name):
     assert load_checkpoint(path)["x"].tolist() == [0, 1, 2]
     assert others(tmp_path, name) == []
     fits = len(os.fsencode(f".{name}.0123456789ab.tmp")) <= 255
-    assert rio._temp_prefix(str(tmp_path), name) == (
+    assert file_safety._temp_prefix(str(tmp_path), name) == (
         f".{name}." if fits else f".trm-{hashlib.sha256(os.fsencode(name)).hexdigest()[:16]}."
     )
 

@@ -652,7 +652,7 @@ def _filter_test_models():
 def test_collision_filter_matches_mujoco(path):
     """The library's own pair filter (so loading imports no MJX) gives MJX's pairs, in MJX's order."""
     from ngik_jax._mjx import mjx
-    from ngik_jax.robot import _filtered_pairs
+    from ngik_jax.loading import _filtered_pairs
 
     mjx()  # quietly
     from mujoco.mjx._src import collision_driver
