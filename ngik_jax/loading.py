@@ -23,7 +23,6 @@ import mujoco
 import numpy as np
 
 from ngik_jax import contacts as _contacts
-from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.checks import check_array, check_bool
 from ngik_jax.errors import (
     HomeCollisionWarning,
