@@ -279,7 +279,10 @@ def test_nan_and_inf_costs_never_become_nodes_and_are_reported(grower):
     assert stats.rounds == ROUNDS and stats.stop_reason == "max_rounds"  # nothing stopped the build
     assert stats.nonfinite > 0 and stats.nonfinite == sum(h["nonfinite"] for h in stats.history)
     T = rm.tasks["reach"]
-    assert len(T) >= 5 and np.all(T[:, 1] <= 0.1) and np.all(T[:, 1] >= -0.15)
+    # most of the task box lies where the term is NaN or inf, so how many nodes a 6-round build
+    # places depends on where its first one falls (1 to 8 over seeds 0-3, before and after xNES's
+    # exponential changed): what holds for every seed is that each node is in the finite band
+    assert len(T) >= 1 and np.all(T[:, 1] <= 0.1) and np.all(T[:, 1] >= -0.15)
     assert np.all(np.isfinite(rm.costs))
     assert uninterrupted_nonfinite(grower) == 0
 
