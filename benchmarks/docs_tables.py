@@ -612,7 +612,7 @@ def _perf_generation(r):
     )
 
 
-@table("perf-first-calls", PERF, {"latency_gpu_first.json": LATENCY})
+@table("perf-first-calls", PERF, {"latency_gpu_first.json": LATENCY, "latency_gpu_first_de8f3eb.json": LATENCY})
 def _perf_first_calls(r):
     f = r["latency_gpu_first.json"]["first"]
     lines = [head("first call in a fresh process", "no compilation cache", "cache warm", "warm")]
@@ -661,11 +661,15 @@ def _perf_first_calls(r):
         )
     )
     dev = device(r["latency_gpu_first.json"])
+    e = r["latency_gpu_first_de8f3eb.json"]["first"]["solve"]["cold_cache"]
     return (
         "\n".join(lines)
         + f"\n\nOne {dev}, `python benchmarks/latency.py --parts first` (each row two fresh processes, the second"
         f" reading the cache the first wrote); the solve program: {thou(s['hlo_ops'])} lines of StableHLO,"
-        f" {s['compiled_kernels']} compiled kernels."
+        f" {s['compiled_kernels']} compiled kernels. An earlier run on another {dev} host compiled the same"
+        f" {thou(e['hlo_ops'])}-line program in {e['compile_s']:.1f} s (this one {s['compile_s']:.1f} s: the hosts' CPUs"
+        f" differ) and loaded the iCub in {e['load_robot_s']:.1f} s, before loading stopped importing MJX"
+        f" (now {s['load_robot_s']:.1f} s)."
     )
 
 
