@@ -166,19 +166,28 @@ def _mesh_support_cells(p: dict, u, nb: int):
     """A mesh's support point from its cube-map table (see :func:`support_cells`).
 
     The direction's cell gives the start of its row of candidates in the
-    table; the candidates are gathered, the largest ``u . v`` picked (the
-    first of ties) and its point read back by its index.
+    table; the candidates are gathered onto a leading axis, so that their
+    largest ``u . v`` and the first candidate reaching it are plain reductions
+    over that axis, elementwise across the lanes (an ``argmax`` over a trailing
+    axis, as this was first written, is a variadic reduction XLA's CPU backend
+    runs lane by lane: the whole full cost ran 16 % (ALOHA) to 24 % (Jaco)
+    slower). The winner's point is read back by its index.
     """
     n_side, width = p["cells"]
     cell = _cube_cell(u, n_side)
     base = p["base"].reshape(p["base"].shape + (1,) * nb)
-    idx = (base + cell * width)[:, None] + jnp.arange(width, dtype=jnp.int32).reshape((1, width) + (1,) * nb)
+    start = base + cell * width
+    ar = jnp.arange(width, dtype=jnp.int32).reshape((width,) + (1,) * start.ndim)
     table = [jnp.asarray(c) for c in p["table"]]
-    vs = [c.at[idx].get(mode="promise_in_bounds") for c in table]  # (n, C, *batch)
-    ue = [x[:, None] for x in u]
-    dots = vs[0] * ue[0] + vs[1] * ue[1] + vs[2] * ue[2]
-    k = jnp.argmax(dots, axis=1).astype(jnp.int32)[:, None]
-    best = jnp.take_along_axis(idx, k, axis=1)[:, 0]
+    vs = [c.at[start[None] + ar].get(mode="promise_in_bounds") for c in table]  # (C, n, *batch)
+    dots = vs[0] * u[0][None] + vs[1] * u[1][None] + vs[2] * u[2][None]
+    top = jnp.max(dots, axis=0)
+    # the first candidate within rounding of the max (XLA may compute ``dots`` twice, in two
+    # fusions that round differently): off the support by at most 3e-7 |u|_1 max|v|
+    vmax = float(max(np.abs(np.asarray(c)).max() for c in p["table"]))
+    tol = (3e-7 * vmax) * (jnp.abs(u[0]) + jnp.abs(u[1]) + jnp.abs(u[2]))
+    first = jnp.min(jnp.where(dots >= (top - tol)[None], ar, width), axis=0)
+    best = start + jnp.minimum(first, width - 1)
     return tuple(c.at[best].get(mode="promise_in_bounds") for c in table)
 
 
