@@ -47,13 +47,18 @@ import numpy as np
 
 __all__ = ["CAPACITY", "bounding_box", "bounding_capsule", "capacity", "compute_where"]
 
-CAPACITY = 1 / 64
+CAPACITY = 1 / 256
 """The narrow phase's buffer, as a fraction of the (posture, pair) lanes of a pair kind.
 
 A batch runs as many passes of this many lanes as its survivors fill (none
-when none survive). Measured on the 2-core CPU at batch 3000, full cost of a
-cost with no margin: 1/64 was the fastest of 1/8 to 1/256 on dm_control's
-Jaco arm (some 0.4 % of lanes survive) and on the 16-motor ALOHA (1.1 %)."""
+when none survive); each GJK pair kind runs its own loop of passes
+(:func:`ngik_jax.contacts.distances`). Measured on the 2-core CPU at batch
+3000, full cost of a cost with no margin, when all kinds shared one loop
+(as many passes as the fullest kind needed): 1/64 was the fastest of 1/8 to
+1/256 on dm_control's Jaco arm (some 0.4 % of lanes survive) and on the
+16-motor ALOHA (1.1 %). With a loop per kind, 1/256 against 1/64 in one
+loop, in one run: Jaco 76 900 against 59 800 postures/s (1/128: 70 400),
+the ALOHA 12 100 against 12 000 (a loaded machine)."""
 
 _SLACK = 1e-5
 """Bounding radii are grown by this (m) and by the same fraction, so float32 rounding never makes a bound too high."""

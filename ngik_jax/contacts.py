@@ -736,17 +736,25 @@ def _gjk_exact_near(groups: list[dict], Rrs, crs, masks):
     f32 = jax.ShapeDtypeStruct((), jnp.float32)
     one = {"dist": f32, "v": (f32,) * 3, "bl": (f32,) * 3}
 
-    def narrow(got, cons):
-        (dist, _, v, bl), off = _gjk_two_stage(groups, [g[0] for g in got], [g[1] for g in got], cons)
-        return [
-            {"dist": dist[a:b], "v": tuple(x[a:b] for x in v), "bl": tuple(x[a:b] for x in bl)}
-            for a, b in zip(off[:-1], off[1:])
-        ]
+    def narrow_of(sel):
+        def narrow(got, cons):
+            (dist, _, v, bl), off = _gjk_two_stage([groups[k] for k in sel], [g[0] for g in got], [g[1] for g in got], cons)
+            return [
+                {"dist": dist[a:b], "v": tuple(x[a:b] for x in v), "bl": tuple(x[a:b] for x in bl)}
+                for a, b in zip(off[:-1], off[1:])
+            ]
+
+        return narrow
 
     def run(flat, masks):
-        return broadphase.compute_where(
-            [m.reshape(-1) for m in masks], flat, consts, per_pair, narrow, [one] * len(groups)
-        )
+        # one loop per kind, each as long as its own survivors need (a kind whose pairs rarely
+        # come near contact, Jaco's cylinder pairs or the ALOHA's table, runs one short pass)
+        outs = []
+        for k in range(len(groups)):
+            outs += broadphase.compute_where(
+                [masks[k].reshape(-1)], [flat[k]], [consts[k]], [per_pair[k]], narrow_of([k]), [one]
+            )
+        return outs
 
     @jax.custom_jvp
     def exact(flat, masks):
