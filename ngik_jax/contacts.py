@@ -738,7 +738,9 @@ def _gjk_exact_near(groups: list[dict], Rrs, crs, masks):
 
     def narrow_of(sel):
         def narrow(got, cons):
-            (dist, _, v, bl), off = _gjk_two_stage([groups[k] for k in sel], [g[0] for g in got], [g[1] for g in got], cons)
+            (dist, _, v, bl), off = _gjk_two_stage(
+                [groups[k] for k in sel], [g[0] for g in got], [g[1] for g in got], cons
+            )
             return [
                 {"dist": dist[a:b], "v": tuple(x[a:b] for x in v), "bl": tuple(x[a:b] for x in bl)}
                 for a, b in zip(off[:-1], off[1:])
