@@ -612,6 +612,19 @@ def _perf_generation(r):
     )
 
 
+@table("perf-reach-batch", PERF, {"solve_time_gpu_h100.json": SOLVE})
+def _perf_reach_batch(r):
+    d = r["solve_time_gpu_h100.json"]
+    b = d["batch"][0]
+    return (
+        f"{thou(b['problems'])} reach solves at {thou(b['evals_per_problem'])} evaluations each (population"
+        f" {d['settings']['popsize']}) take {b['wall_s']:.3f} s warm on one {device(d)} ({sci(b['postures_per_s'])}"
+        f" postures/s, median error {1e3 * b['median_reach_error_m']:.2f} mm, first call {b['first_call_s']:.1f} s;"
+        f" `python benchmarks/solve_time.py --problems 1000 --skip-table3`): the batched cost bounds it (the target"
+        " of 0.3 s needs the cost itself faster; it is bound by memory traffic between XLA's kernels, see above)."
+    )
+
+
 @table("perf-first-calls", PERF, {"latency_gpu_first.json": LATENCY, "latency_gpu_first_de8f3eb.json": LATENCY})
 def _perf_first_calls(r):
     f = r["latency_gpu_first.json"]["first"]
