@@ -577,7 +577,16 @@ LATENCY = (*SOLVE, "ngik_jax/sharding.py", "ngik_jax/robot.py")
 
 @table("perf-generation", PERF, {"latency_gpu.json": SOLVE, "latency_gpu_eigh.json": SOLVE})
 def _perf_generation(r):
-    new, old = r["latency_gpu.json"]["generation"], r["latency_gpu_eigh.json"]["generation"]
+    return _generation_table(r, "latency_gpu.json", "latency_gpu_eigh.json")
+
+
+@table("perf-generation-cpu", PERF, {"latency_cpu.json": SOLVE, "latency_cpu_eigh.json": SOLVE})
+def _perf_generation_cpu(r):
+    return _generation_table(r, "latency_cpu.json", "latency_cpu_eigh.json")
+
+
+def _generation_table(r, now: str, before: str) -> str:
+    new, old = r[now]["generation"], r[before]["generation"]
     a, b = new["per_generation_ms"], old["per_generation_ms"]
     lines = [
         head("per generation (ms), population " + str(new["popsize"]), "xNES by eigh (before)", "by the series (now)")
@@ -605,7 +614,7 @@ def _perf_generation(r):
     lines.append(
         row(f"its median cost, {len(new['costs'])} seeds", f"{old['median_cost']:.4f}", f"{new['median_cost']:.4f}")
     )
-    dev = device(r["latency_gpu.json"])
+    dev = device(r[now])
     return (
         "\n".join(lines)
         + f"\n\nOne {dev}, `python benchmarks/latency.py --parts generation` (`--expm eigh` for the before)."
