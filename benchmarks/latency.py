@@ -82,55 +82,59 @@ def _expm_by_eigh(M):
     return (V * jnp.exp(w)) @ V.T
 
 
-def _bare_loop(opt, params, objective, x0, lower, upper):
-    """``make(n_gen)``: a jitted ``lax.scan`` of ask / objective / tell, nothing else."""
+def _scan_loop(init, ask, tell, objective, x0, lower, upper):
+    """``make(n_gen)``: a jitted ``lax.scan`` of ask / objective / tell, nothing else.
+
+    ``init(key, x0) -> state``, ``ask(key, state) -> (X, state)``,
+    ``tell(key, X, costs, state) -> state``; the run returns the final state.
+    """
 
     def make(n_gen: int):
         @jax.jit
         def run(key):
             k0, key = jax.random.split(key)
-            state = opt.init(k0, x0, params)
 
             def body(state, k):
-                X, state = opt.ask(k, state, params)
-                costs = objective(jnp.clip(X, lower, upper))
-                return opt.tell(X, costs, state, params), None
+                X, state = ask(k, state)
+                return tell(k, X, objective(jnp.clip(X, lower, upper)), state), None
 
-            state, _ = jax.lax.scan(body, state, jax.random.split(key, n_gen))
-            return state.mean
+            return jax.lax.scan(body, init(k0, x0), jax.random.split(key, n_gen))[0]
 
         return lambda s: run(jax.random.key(s))
 
     return make
 
 
+def _bare_loop(opt, params, objective, x0, lower, upper):
+    """The library's optimizer ``opt`` in :func:`_scan_loop`."""
+    return _scan_loop(
+        lambda k, x: opt.init(k, x, params),
+        lambda k, st: opt.ask(k, st, params),
+        lambda k, X, c, st: opt.tell(X, c, st, params),
+        objective,
+        x0,
+        lower,
+        upper,
+    )
+
+
 def _evosax_loop(name: str, popsize: int, objective, x0, lower, upper):
-    """``make(n_gen)`` for evosax's ``name`` (``xNES`` or ``CMA_ES``), or None without evosax."""
+    """evosax's ``name`` (``xNES`` or ``CMA_ES``) in :func:`_scan_loop`, or None without evosax."""
     try:
         from evosax import algorithms
     except ImportError:
         return None
     es = getattr(algorithms, name)(population_size=popsize, solution=x0)
     params = es.default_params
-
-    def make(n_gen: int):
-        @jax.jit
-        def run(key):
-            k0, key = jax.random.split(key)
-            state = es.init(k0, x0, params)
-
-            def body(state, k):
-                X, state = es.ask(k, state, params)
-                costs = objective(jnp.clip(X, lower, upper))
-                state, _ = es.tell(k, X, costs, state, params)
-                return state, None
-
-            state, _ = jax.lax.scan(body, state, jax.random.split(key, n_gen))
-            return state.best_fitness
-
-        return lambda s: run(jax.random.key(s))
-
-    return make
+    return _scan_loop(
+        lambda k, x: es.init(k, x, params),
+        lambda k, st: es.ask(k, st, params),
+        lambda k, X, c, st: es.tell(k, X, c, st, params)[0],
+        objective,
+        x0,
+        lower,
+        upper,
+    )
 
 
 def generation_part(args) -> dict:
@@ -236,7 +240,7 @@ def generation_part(args) -> dict:
 
 # ----------------------------------------------------------------- first calls
 FIRST = r"""
-import os, sys, time, json
+import json, os, re, sys, time
 t0 = time.perf_counter()
 import jax, jax.numpy as jnp, numpy as np
 if os.environ.get("LAT_CACHE"):
@@ -262,7 +266,6 @@ def split(solver, q0, key, problem):
     kernels = len(re.findall(r"^\s*(?:ROOT )?\S+ = \S+ (?:fusion|custom-call|convolution|dot)\(", txt, re.M))
     return dict(trace_lower_s=tr, compile_s=co, first_run_s=run, warm_s=warm,
                 hlo_bytes=len(hlo), hlo_ops=hlo.count("\n"), compiled_kernels=kernels)
-import re
 which = os.environ["LAT_WHICH"]
 if which == "solve":
     t = time.perf_counter()
