@@ -41,7 +41,7 @@ from jax.sharding import PartitionSpec as P
 
 from ngik_jax.errors import InvalidParameterError
 
-__all__ = ["BATCH_AXIS", "BatchPlacement", "batch_mesh", "bucket_size", "resolve_devices"]
+__all__ = ["BATCH_AXIS", "BatchPlacement", "batch_mesh", "bucket_size", "pad_rows", "resolve_devices"]
 
 BATCH_AXIS = "batch"
 """Name of the mesh axis that the problem batch is split along."""
@@ -162,6 +162,11 @@ def bucket_size(n: int) -> int:
     return -(-n // (1 << k)) * (1 << k)
 
 
+def pad_rows(a: np.ndarray, m: int) -> np.ndarray:
+    """A host array's leading axis padded to ``m`` rows by repeating its last (padding problems are real ones)."""
+    return a if len(a) >= m else np.concatenate([a, np.repeat(a[-1:], m - len(a), axis=0)])
+
+
 class BatchPlacement:
     """Places batched inputs along a device mesh and brings results home.
 
@@ -214,8 +219,7 @@ class BatchPlacement:
             a = np.asarray(x)
             if a.ndim == 0 or a.shape[0] != n:
                 raise InvalidParameterError(f"a batched input needs a leading axis of {n}, got shape {a.shape}")
-            if m != n:
-                a = np.concatenate([a, np.repeat(a[-1:], m - n, axis=0)])
+            a = pad_rows(a, m)
             if single:
                 return jax.device_put(a, self.mesh.devices.ravel()[0])
             return jax.make_array_from_callback(a.shape, self.batched, lambda idx: a[idx], dtype=a.dtype)

@@ -42,7 +42,7 @@ from ngik_jax.optimizers.refine import Refine
 from ngik_jax.optimizers.xnes import default_learning_rate
 from ngik_jax.polish import CLEARANCE_ACTIVE, PolishResult, PolishSettings, polish, polish_settings, worst_case_evals
 from ngik_jax.settings import DEFAULT, SearchSettings, StopSettings, overridden, resolve_polish
-from ngik_jax.sharding import BatchPlacement
+from ngik_jax.sharding import BatchPlacement, pad_rows
 from ngik_jax.world import World, default_world
 
 __all__ = ["Problem", "SolveResult", "Solver", "solve"]
@@ -558,23 +558,22 @@ class Solver:
         place = self.placement
         # everything of the batch's size is made on the host or at the bucket's size, so that a batch
         # of a new size within a bucket compiles nothing (tests/test_latency.py)
-        m = place.padded(n)
-        if keys is None:
-            keys = _fold_in_keys(jax.random.key(checks.check_seed(seed)), m)  # problem i: fold_in(key, i)
-            Q0 = _pad_rows(Q0, m)
+        if keys is None:  # made at the padded size: problem i gets fold_in(key, i)
+            keys = _fold_in_keys(jax.random.key(checks.check_seed(seed)), place.padded(n))
         else:
-            keys = _check_keys(keys, n, "keys")
+            keys = _check_keys(keys, n, "keys")  # put() pads them
         if problems is None:
-            problems = jax.tree_util.tree_map(lambda a: np.repeat(np.asarray(a)[None], len(Q0), 0), self.problem())
+            problems = jax.tree_util.tree_map(lambda a: np.repeat(np.asarray(a)[None], n, 0), self.problem())
         else:
-            problems = self._check_problem(problems, n)
-            problems = jax.tree_util.tree_map(lambda a: _pad_rows(np.asarray(a), len(Q0)), problems)
+            problems = jax.tree_util.tree_map(np.asarray, self._check_problem(problems, n))
+        m = len(keys)  # n, or the padded size: the host arrays are padded to it before put()
+        Q0, problems = pad_rows(Q0, m), jax.tree_util.tree_map(lambda a: pad_rows(a, m), problems)
         oparams = (
             self.optimizer_params
             if optimizer_params is None
             else self._check_optimizer_params(optimizer_params, "optimizer_params")
         )
-        args = place.put((Q0, keys, problems), len(Q0)) + (place.replicate(oparams),)
+        args = place.put((Q0, keys, problems), m) + (place.replicate(oparams),)
         return _to_numpy(*place.gather(self._many(*args), n))
 
     def polish(self, q0: Any, *, problems: Problem | None = None) -> SolveResult:
@@ -797,11 +796,6 @@ class Solver:
 def _fold_in_keys(key: jax.Array, m: int) -> jax.Array:
     """(m,) keys ``fold_in(key, i)``, one program per batch size."""
     return jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(m))
-
-
-def _pad_rows(a: np.ndarray, m: int) -> np.ndarray:
-    """A host array's leading axis padded to ``m`` rows by repeating its last."""
-    return a if len(a) >= m else np.concatenate([a, np.repeat(a[-1:], m - len(a), axis=0)])
 
 
 def _check_keys(keys: Any, n: int | None, name: str) -> jax.Array:
