@@ -19,6 +19,7 @@ see ``ngik_jax/_cpu_pool.py`` and ``docs/scaling.md``).
 
 from __future__ import annotations
 
+import os as _os
 from typing import TYPE_CHECKING
 
 from ngik_jax._cpu_pool import size_for_forced_devices as _size_cpu_pool
@@ -30,12 +31,15 @@ _size_cpu_pool()
 
 __version__ = "0.1.0"
 
+# the geometry modules' short paths (ngik_jax.contacts for ngik_jax.geometry.contacts...), see _compat/__init__.py
+__path__.append(_os.path.join(_os.path.dirname(__file__), "_compat"))
+
 # the public names and __all__ are the imports below, read on first use (ngik_jax._lazy);
 # every other submodule (ngik_jax.robot, ngik_jax.kinematics...) loads on first attribute access too
 __getattr__, __dir__ = _attach(__name__, __file__)
 
 if TYPE_CHECKING:  # the public names, written once: what type checkers see, and the lazy table
-    from ngik_jax import collection, costs, optimizers, polish, robots, sharding, tasks
+    from ngik_jax import collection, costs, geometry, optimizers, polish, robots, sharding, tasks
     from ngik_jax._cache import enable_compilation_cache
     from ngik_jax.costs import Cost, CostValue, Term, compose
     from ngik_jax.errors import (
@@ -51,7 +55,7 @@ if TYPE_CHECKING:  # the public names, written once: what type checkers see, and
         SlowPathWarning,
         UnknownNameError,
     )
-    from ngik_jax.kinematics import Poses, forward, make_forward
+    from ngik_jax.geometry.kinematics import Poses, forward, make_forward
     from ngik_jax.loading import load_robot
     from ngik_jax.optimizers import OPTIMIZERS, make_optimizer, minimize
     from ngik_jax.polish import PolishSettings, polish_settings

@@ -22,7 +22,6 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ngik_jax import contacts as _contacts
 from ngik_jax.checks import check_array, check_bool
 from ngik_jax.errors import (
     HomeCollisionWarning,
@@ -34,6 +33,7 @@ from ngik_jax.errors import (
     as_float64,
     unknown_name,
 )
+from ngik_jax.geometry import contacts as _contacts
 from ngik_jax.robot import (
     ContactPairs,
     Coupling,
@@ -654,7 +654,7 @@ def load_robot(
         )
     if not isinstance(kinematics, str) or kinematics not in ("auto", "tree", "mjx"):
         raise InvalidParameterError(f"kinematics must be 'auto', 'tree' or 'mjx', got {kinematics!r}")
-    from ngik_jax import treefk
+    from ngik_jax.geometry import treefk
 
     if kinematics == "tree" and not treefk.supported(m):
         raise ModelError("the tree kinematics path cannot handle this model's joints; use kinematics='mjx'")

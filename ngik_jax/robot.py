@@ -27,7 +27,6 @@ import mujoco
 import numpy as np
 
 from ngik_jax import checks
-from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.errors import (
     InvalidParameterError,
     ModelError,
@@ -35,6 +34,7 @@ from ngik_jax.errors import (
     as_float64,
     unknown_name,
 )
+from ngik_jax.geometry._mjx import mjx as _load_mjx
 
 __all__ = ["Robot", "Coupling", "RotationMotors", "ContactPairs", "load_robot", "coupled_qpos", "geom_name"]  # noqa: F822
 

@@ -29,7 +29,7 @@ import numpy as np
 from ngik_jax import checks
 from ngik_jax.costs import Cost, finite_as
 from ngik_jax.errors import InvalidParameterError, ShapeError
-from ngik_jax.kinematics import evaluation_bytes, forward
+from ngik_jax.geometry.kinematics import evaluation_bytes, forward
 from ngik_jax.optimizers import (
     STOP_MAX_EVALS,
     STOP_PATIENCE,

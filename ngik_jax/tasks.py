@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import _frames as fr
 from ngik_jax import checks
 from ngik_jax.errors import InvalidParameterError, ShapeError
+from ngik_jax.geometry import _frames as fr
 
 __all__ = ["TaskFn", "task", "position", "rotation", "distance", "angle", "motor", "concat"]
 

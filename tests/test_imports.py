@@ -90,3 +90,24 @@ def test_every_public_name_resolves():
         for name in package.__all__:
             assert getattr(package, name) is not None, name
         assert set(package.__all__) <= set(dir(package))
+
+
+def test_moved_modules_keep_their_short_paths():
+    """``ngik_jax.contacts`` and ``roadmap.grower`` (before the folders) are the moved modules themselves."""
+    import importlib
+
+    moved = {
+        "ngik_jax": ("geometry", ["broadphase", "contacts", "convex", "kinematics", "treefk", "_frames", "_mjx"]),
+        "roadmap": ("growing", ["grower", "maps", "spec", "settings", "predict", "build", "spec_file"]),
+    }
+    for package, (folder, names) in moved.items():
+        for name in names:
+            short = importlib.import_module(f"{package}.{name}")
+            assert short is importlib.import_module(f"{package}.{folder}.{name}"), name
+            assert short.__name__ == f"{package}.{folder}.{name}"
+    out = fresh(
+        "import json, sys, ngik_jax.geometry, roadmap.growing; "
+        "print(json.dumps(sorted(m for m in ('jax', 'ngik_jax.geometry.contacts', 'roadmap.growing.grower') "
+        "if m in sys.modules)))"
+    )
+    assert out == []  # importing a folder imports none of its modules (nor JAX)

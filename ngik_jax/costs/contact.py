@@ -7,10 +7,10 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import _frames as fr
 from ngik_jax import checks
 from ngik_jax.costs.core import Term, check_weight
 from ngik_jax.errors import InvalidParameterError, unknown_name
+from ngik_jax.geometry import _frames as fr
 
 __all__ = ["collision"]
 

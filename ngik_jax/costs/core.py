@@ -402,7 +402,7 @@ class Cost:
         Returns:
           A :class:`CostValue`.
         """
-        from ngik_jax.kinematics import Poses
+        from ngik_jax.geometry.kinematics import Poses
 
         if poses is not None and not isinstance(poses, Poses):  # None: for terms that read q alone
             raise InvalidParameterError(

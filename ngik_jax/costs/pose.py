@@ -12,10 +12,10 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import _frames as fr
 from ngik_jax import checks
 from ngik_jax.costs.core import Term, check_weight
 from ngik_jax.errors import InvalidParameterError
+from ngik_jax.geometry import _frames as fr
 
 __all__ = ["position", "orientation", "pointing", "repel"]
 

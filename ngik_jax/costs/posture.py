@@ -8,10 +8,10 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import _frames as fr
 from ngik_jax import checks
 from ngik_jax.costs.core import Term, check_weight, finite_as
 from ngik_jax.errors import InvalidParameterError, ShapeError
+from ngik_jax.geometry import _frames as fr
 
 __all__ = ["home_posture", "joint_inequalities"]
 

@@ -54,7 +54,7 @@ from scipy.spatial import cKDTree
 from ngik_jax import checks
 from ngik_jax.costs import compose
 from ngik_jax.errors import InvalidParameterError, ShapeError
-from ngik_jax.kinematics import forward
+from ngik_jax.geometry.kinematics import forward
 from ngik_jax.solver import Problem, Solver
 from ngik_jax.world import default_world
 

@@ -38,7 +38,7 @@ import numpy as np
 from ngik_jax import checks
 from ngik_jax.costs import Cost, Term
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
-from ngik_jax.kinematics import forward
+from ngik_jax.geometry.kinematics import forward
 from ngik_jax.sharding import BatchPlacement
 from ngik_jax.world import World, default_world
 

@@ -23,8 +23,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import treefk
-from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.checks import (
     check_bool,
     check_float,
@@ -33,8 +31,10 @@ from ngik_jax.checks import (
     check_world,
     is_traced,
 )
-from ngik_jax.contacts import build_pair_table, distances, pair_distances
 from ngik_jax.errors import ShapeError
+from ngik_jax.geometry import treefk
+from ngik_jax.geometry._mjx import mjx as _load_mjx
+from ngik_jax.geometry.contacts import build_pair_table, distances, pair_distances
 from ngik_jax.robot import coupled_qpos
 from ngik_jax.world import World, default_world
 

@@ -60,7 +60,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from ngik_jax import broadphase, convex
+from ngik_jax.geometry import broadphase, convex
 
 __all__ = ["PairTable", "build_pair_table", "distances", "pair_distances", "pair_kind", "geom_supported"]
 
