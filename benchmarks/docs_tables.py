@@ -51,19 +51,19 @@ _REGION = re.compile(r"(<!-- table: (?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /
 
 #: the cost evaluation: kinematics, contacts, the terms, the iCub
 COST = (
-    "ngik_jax/treefk.py",
-    "ngik_jax/kinematics.py",
-    "ngik_jax/contacts.py",
-    "ngik_jax/convex.py",
-    "ngik_jax/broadphase.py",
+    "ngik_jax/geometry",
     "ngik_jax/costs",
-    "ngik_jax/_frames.py",
-    "ngik_jax/_mjx.py",
     "ngik_jax/robot.py",
     "ngik_jax/loading.py",
     "ngik_jax/robots.py",
     "models/icub",
 )
+#: folders whose files lived elsewhere before a move: their history is read at the old paths too
+MOVED = {
+    "ngik_jax/geometry": tuple(
+        f"ngik_jax/{m}.py" for m in ("treefk", "kinematics", "contacts", "convex", "broadphase", "_frames", "_mjx")
+    ),
+}
 #: a solve: the cost and the search
 SOLVE = (*COST, "ngik_jax/solver.py", "ngik_jax/optimizers", "ngik_jax/polish.py", "ngik_jax/collection.py")
 #: a map build: a solve and the grower
@@ -970,16 +970,43 @@ def has_history(root: Path = ROOT) -> bool:
     )
 
 
+NEUTRAL = "benchmarks/results/neutral_commits.txt"  # commits that move code without changing what it does
+
+
+def neutral_commits(root: Path = ROOT) -> dict[str, str]:
+    """The commits declared to change no measured behaviour (``NEUTRAL``: a full hash and the reason per line).
+
+    For moves, renames and import lines only (``ngik_jax/geometry/``'s move): a
+    commit listed there makes no result stale. A line that is not a full hash
+    followed by a reason is an error, so a typo cannot silently hide a change.
+    """
+    path = root / NEUTRAL
+    if not path.exists():
+        return {}
+    found = {}
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        commit, _, reason = line.partition(" ")
+        if not re.fullmatch(r"[0-9a-f]{40}", commit) or not reason.strip():
+            raise ValueError(f"{NEUTRAL}:{n}: expected a full commit hash and a reason, got {line!r}")
+        found[commit] = reason.strip()
+    return found
+
+
 def changes_since(commit: str | None, paths: tuple[str, ...], root: Path = ROOT) -> list[str] | None:
     """The commits after ``commit`` (to HEAD) that touch ``paths``, and ``"(uncommitted changes)"`` where the work
-    tree changes them: ``[]`` when current, ``None`` when undecidable."""
+    tree changes them: ``[]`` when current, ``None`` when undecidable. Commits listed in ``NEUTRAL`` do not count."""
     if not commit or not has_history(root) or _git(root, "cat-file", "-e", f"{commit}^{{commit}}") is None:
         return None
+    paths = (*paths, *(old for p in paths for old in MOVED.get(p, ())))  # and their files' paths before a move
     out = _git(root, "rev-list", "--no-merges", f"{commit}..HEAD", "--", *paths)
     if out is None:
         return None
+    neutral = neutral_commits(root)
     dirty = _git(root, "status", "--porcelain", "--untracked-files=no", "--", *paths)
-    return out.split() + (["(uncommitted changes)"] if dirty else [])
+    return [c for c in out.split() if c not in neutral] + (["(uncommitted changes)"] if dirty else [])
 
 
 def stale_lines(t: Table, results: dict[str, dict], root: Path = ROOT) -> tuple[list[str], bool]:

@@ -60,6 +60,16 @@ def test_every_declared_source_exists_and_measures_real_paths(dt):
                 assert (ROOT / p).exists(), f"{t.name}: {p} does not exist"
 
 
+def test_a_moved_folder_keeps_the_history_of_its_files(dt):
+    """The geometry modules' commits from before their move still make older results stale."""
+    before_the_move = "5b4a9e2eb4978dbf665290cf834739cbe8f2e2a7"  # throughput_cpu.json's commit
+    since = dt.changes_since(before_the_move, ("ngik_jax/geometry",))
+    if since is None:
+        pytest.skip("no history (a shallow clone or a tarball)")
+    convex_change = "21e590c"  # a change to ngik_jax/convex.py, before it moved
+    assert any(c.startswith(convex_change) for c in since)
+
+
 def _tree(tmp_path: Path) -> Path:
     """A copy of the docs and results without git history."""
     root = tmp_path / "tree"
@@ -131,6 +141,15 @@ def test_the_staleness_rule_reads_git(dt, tmp_path):
     assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD")]
     (repo / "code.py").write_text("a = 3\n")  # not committed yet: stale already, so one commit can say so
     assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD"), "(uncommitted changes)"]
+    sh("commit", "-qam", "four")
+    (repo / "benchmarks" / "results").mkdir(parents=True)
+    neutral = repo / dt.NEUTRAL
+    neutral.write_text(f"# moves only\n{sh('rev-parse', 'HEAD')} the measured code, moved\n")
+    assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD~1")]  # a declared move: not stale
+    neutral.write_text(f"{sh('rev-parse', 'HEAD')[:10]} a short hash\n")
+    with pytest.raises(ValueError, match="full commit hash"):
+        dt.changes_since(measured, ("code.py",), repo)
+    neutral.unlink()
     assert dt.changes_since("f" * 40, ("code.py",), repo) is None  # a commit this history lacks: undecided
     assert dt.changes_since(None, ("code.py",), repo) is None
     assert dt.changes_since(measured, ("code.py",), tmp_path) is None  # no repository
