@@ -290,6 +290,20 @@ def test_checker_adapters_worlds_and_no_recompile(checker, toy):
     assert checker.check(np.zeros((0, 3)), np.zeros((0, 3))).shape == (0,)
 
 
+def test_a_warmed_checker_checks_without_compiling_and_counts_nothing(toy, world):
+    import threading
+
+    fresh = EdgeChecker(toy, max_step=0.02, world=world, point_buckets=(256,))
+    warming = threading.Thread(target=fresh.warm)  # what build_map does while the map grows
+    warming.start()
+    warming.join()
+    assert fresh.n_traces == 1
+    assert (fresh.n_calls, fresh.n_points, fresh.n_edges, fresh.n_blocked) == (0, 0, 0, 0)
+    qa, qb = sweep_edges()
+    assert fresh.check(qa, qb).tolist() == [False, True, True, False]
+    assert fresh.n_traces == 1 and fresh.n_points == 174  # the program warm made, no other
+
+
 def test_checker_chunks_calls_larger_than_its_largest_bucket(checker):
     qa, qb = sweep_edges()
     reps = 6  # 6 x 174 points > 256: several chunks

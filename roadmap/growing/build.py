@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -207,11 +208,13 @@ def build_map(
         if hooks.message is not None:
             hooks.message(f"growing map {name!r} on {where}: up to {nodes} nodes, {preset} preset")
         grower = Grower(spec, settings)
-        rm, stats = _grow(grower, seed, ckpt, resume and ckpt.exists(), hooks)
         world = grower.world
         checker = map_checker(
             spec.robot, spec, world=world, max_step=settings.edge_step, point_buckets=BUILD_POINT_BUCKETS
         )
+        # the joining's checker compiles in the background while the map grows (its first round compiles too)
+        with _in_background(checker.warm, world) if connect_k > 0 else contextlib.nullcontext():
+            rm, stats = _grow(grower, seed, ckpt, resume and ckpt.exists(), hooks)
         if connect_k > 0:
             edge_ok = functools.partial(checker.check, world=world)
             if hooks.edge_check is not None:
@@ -233,6 +236,32 @@ def build_map(
         picture = plot_map(rm, out / f"{file_name}_map.png", map=name)
     seconds = time.perf_counter() - t0
     return BuiltMap(rm, spec, stats, checker, world, path, picture, seconds, checker.n_edges, checker.n_blocked, grower)
+
+
+@contextlib.contextmanager
+def _in_background(fn: Callable[..., Any], *args: Any):
+    """Run ``fn(*args)`` in a thread while the block runs; wait for it at the block's end and raise its error.
+
+    The thread is waited for on every exit (an error or Ctrl-C in the block
+    too), so no compile outlives the build; its own error is raised only when
+    the block succeeded (the block's error wins).
+    """
+    error: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            fn(*args)
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+            error.append(exc)
+
+    thread = threading.Thread(target=run, name="trm-warm", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        thread.join()
+    if error:
+        raise error[0]
 
 
 def _grow(grower: Grower, seed: int, ckpt: Path, resume: bool, hooks: BuildHooks):

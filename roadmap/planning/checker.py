@@ -326,6 +326,27 @@ class EdgeChecker:
         self.n_blocked += int(n_segments - ok.sum())
         return ok
 
+    def warm(self, world: World | None = None) -> EdgeChecker:
+        """Compile the device program of every point bucket now, so the first :meth:`check` runs at once.
+
+        Checks one degenerate segment (home to home) per bucket, in ``world``
+        (default the checker's default world: a world of the same shapes
+        reuses the program), and leaves the counters as they were (only
+        :attr:`n_traces` counts the compiles). Safe to run in a background
+        thread while other work compiles or runs (:func:`roadmap.build_map`
+        does, while the map grows).
+
+        Returns:
+          The checker.
+        """
+        world = self.default_world if world is None else checks.check_world(self.robot, world)
+        q = np.asarray(self.robot.home, np.float32)[None]
+        n_points = self.n_points
+        for b in self.point_buckets:
+            self._run(q, q, np.array([b]), world)
+        self.n_points = n_points
+        return self
+
     def _pieces(self, qa: np.ndarray, qb: np.ndarray, counts: np.ndarray):
         """Split segments needing more points than the largest bucket into
         consecutive pieces that fit it (so device memory stays bounded);
