@@ -78,6 +78,19 @@ def cost_model(compiled, batch: int) -> tuple[float | None, float | None]:
     return (None if f is None else float(f) / batch), (None if b is None else float(b) / batch)
 
 
+def kernel_count(compiled) -> int | None:
+    """Kernels one call launches: the fusions, library calls and other top-level ops of the program's entry
+    computation (its optimized HLO), None where the backend gives no text."""
+    try:
+        text = compiled.as_text()
+    except Exception:
+        return None
+    entry = text[text.find("\nENTRY") :]
+    entry = entry[: entry.find("\n}")]
+    skip = ("parameter(", "constant(", "get-tuple-element(", "tuple(", "bitcast(")
+    return sum(1 for line in entry.splitlines()[1:] if " = " in line and not any(k in line for k in skip))
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batch", type=int, default=3000)
@@ -109,6 +122,7 @@ def main(argv: list[str] | None = None) -> dict:
             bytes=nbytes,
             ns_per_posture=r["median_s"] / args.batch * 1e9,
             share_of_full=r["median_s"] / full,
+            kernels=kernel_count(comp[name][0]),
         )
         r["gflops_achieved"] = None if flops is None else flops * r["rate"] / 1e9
         r["gbytes_per_s"] = None if nbytes is None else nbytes * r["rate"] / 1e9
@@ -120,14 +134,14 @@ def main(argv: list[str] | None = None) -> dict:
         f"{dev.platform}: {getattr(dev, 'device_kind', '')}, median of {args.repeats} interleaved rounds",
         "",
         "| variant | postures/s | ns a posture | time / full cost | XLA flops a posture | XLA bytes a posture "
-        "| achieved GFLOP/s | achieved GB/s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| achieved GFLOP/s | achieved GB/s | kernels |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
         lines.append(
             f"| {name} | {r['rate']:.3g} | {r['ns_per_posture']:.1f} | {r['share_of_full']:.2f} | "
             f"{g(r['flops'], '{:.3g}')} | {g(r['bytes'], '{:.3g}')} | {g(r['gflops_achieved'], '{:.3g}')} | "
-            f"{g(r['gbytes_per_s'], '{:.3g}')} |"
+            f"{g(r['gbytes_per_s'], '{:.3g}')} | {g(r['kernels'], '{}')} |"
         )
     table = "\n".join(lines)
     print("\n" + table)
