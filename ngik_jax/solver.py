@@ -709,10 +709,13 @@ class Solver:
         One generation evaluates ``n_problems * popsize`` postures together
         (:func:`~ngik_jax.kinematics.evaluation_bytes` each); the search state
         holds a few (n_motors, n_motors) matrices and the history per problem.
+        The batch counted is the one the devices run: ``n_problems`` padded to
+        its bucket and to the device count (:meth:`BatchPlacement.padded
+        <ngik_jax.sharding.BatchPlacement.padded>`).
         """
         n, pop = self.robot.n_motors, self.optimizer.popsize
         per_problem = pop * (evaluation_bytes(self.robot, self.cost.needs_contacts) + 8 * n) + 4 * 8 * n * n
-        return int(n_problems) * per_problem
+        return self.placement.padded(int(n_problems)) * per_problem
 
     def check_batch_memory(self, n_problems: int, what: str | None = None) -> None:
         """Refuse a batch of ``n_problems`` problems that would not fit the devices (the estimate of :meth:`batch_bytes`).

@@ -60,6 +60,13 @@ def test_a_new_batch_size_within_a_bucket_does_not_recompile(arm_solver):
     np.testing.assert_array_equal(part.cost, whole.cost[:9])
 
 
+def test_the_memory_estimate_counts_the_padded_batch(arm_solver):
+    _, solver = arm_solver
+    per_problem = solver.batch_bytes(1)
+    assert solver.batch_bytes(8) == 8 * per_problem  # up to 8: no padding
+    assert solver.batch_bytes(9) == solver.batch_bytes(10) == 10 * per_problem  # 9 runs as a batch of 10
+
+
 def test_the_solve_program_stays_small():
     """The iCub's reach solve lowers to at most a recorded size: a regression here is a compile-time regression.
 
