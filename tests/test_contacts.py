@@ -295,6 +295,9 @@ def test_ellipsoid_distances_follow_rotations(convex_geoms):
     m, g1, g2, table, _, _ = convex_geoms
     ell = {"point_ellipsoid", "segment_ellipsoid", "ellipsoid_ellipsoid"}
     rows = np.concatenate([table.kinds[k]["idx"] for k in ell])
+    # the ellipsoid pairs alone: the same closed forms as in the whole table, in a program a fraction of its size
+    table = build_pair_table(m, g1[rows], g2[rows])
+    assert set(table.kinds) == ell
     rng = np.random.default_rng(9)
     pos, rot = _random_scene(m, rng, 1)
     pos, rot = pos[0] * 1.2, rot[0]
@@ -314,7 +317,7 @@ def test_ellipsoid_distances_follow_rotations(convex_geoms):
     def f(w):  # each geom turned by the Cayley rotation of w[g] (about w[g] by 2 atan(|w[g]| / 2))
         K = skew(w) / 2
         R = jnp.linalg.solve(jnp.eye(3) - K, jnp.eye(3) + K)
-        return pair_distances(table, p0, jnp.einsum("gij,gjk->gik", R, r0))[rows]
+        return pair_distances(table, p0, jnp.einsum("gij,gjk->gik", R, r0))
 
     w0 = jnp.zeros((m.ngeom, 3), jnp.float32)
     d0 = np.asarray(jax.jit(f)(w0))
