@@ -58,12 +58,8 @@ def test_bounding_capsules_enclose_every_shape():
     assert seen == {"box", "cylinder", "ellipsoid", "mesh"}
 
 
-@pytest.fixture(scope="module")
-def convex_pairs():
-    m = mujoco.MjModel.from_xml_string(CONVEX_XML)
-    nonplane = [g for g in range(m.ngeom) if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
-    pairs = [(a, b) for i, a in enumerate(nonplane) for b in nonplane[i + 1 :]]
-    g1, g2 = (np.array(c, np.int32) for c in zip(*pairs))
+def _pairs(m, g1, g2):
+    """The exact and the culled distances of these pairs (jitted), on 400 random scenes."""
     table = build_pair_table(m, g1, g2)
     exact = jax.jit(jax.vmap(lambda p, r: pair_distances(table, p, r)))
     culled = jax.jit(
@@ -73,6 +69,45 @@ def convex_pairs():
     pos, rot = _random_scene(m, rng, 400)
     pos, rot = jnp.asarray(pos * 0.8, jnp.float32), jnp.asarray(rot, jnp.float32)
     return table, exact, culled, pos, rot
+
+
+@pytest.fixture(scope="module")
+def convex_pairs():
+    """Every pair of the non-plane geoms: every pair kind, several pairs of most."""
+    m = mujoco.MjModel.from_xml_string(CONVEX_XML)
+    nonplane = [g for g in range(m.ngeom) if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+    pairs = [(a, b) for i, a in enumerate(nonplane) for b in nonplane[i + 1 :]]
+    g1, g2 = (np.array(c, np.int32) for c in zip(*pairs))
+    return _pairs(m, g1, g2)
+
+
+# Four GJK kinds, two pairs of each, that between them take every support function (point, segment, box,
+# cylinder, ellipsoid, mesh) on either side: the chunk loops and the gradients through the broad phase are one
+# mechanism for every kind (broadphase.compute_where), and a program of four kinds compiles in a fraction of
+# the time of all twenty. The tests that take it run on every kind too, under ``-m slow``.
+FEW_PAIRS = [
+    ("ball", "cyl1"),
+    ("ball", "cyl2"),
+    ("rock", "cap"),
+    ("cap", "lmesh"),
+    ("box1", "ell1"),
+    ("ell2", "box2"),
+    ("box2", "lmesh"),
+    ("rock", "box1"),
+]
+
+
+@pytest.fixture(scope="module")
+def few_pairs():
+    m = mujoco.MjModel.from_xml_string(CONVEX_XML)
+    g1, g2 = (np.array([m.geom(n).id for n in names], np.int32) for names in zip(*FEW_PAIRS))
+    pairs = _pairs(m, g1, g2)
+    assert set(pairs[0].kinds) == {"gjk_point_cylinder", "gjk_segment_mesh", "gjk_box_ellipsoid", "gjk_box_mesh"}
+    return pairs
+
+
+# the tests that compile a program of their own on these pairs: four kinds in the default run, every kind slow
+PAIR_SETS = ["few_pairs", pytest.param("convex_pairs", marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("reach", [0.0, 0.02, 0.1])
@@ -90,9 +125,10 @@ def test_within_the_range_the_distances_are_exact(convex_pairs, reach):
     assert np.all(got <= ref + 1e-6)  # a bound is never above the true distance
 
 
-def test_an_overflowing_buffer_is_computed_exactly(convex_pairs, monkeypatch):
+@pytest.mark.parametrize("pairs", PAIR_SETS)
+def test_an_overflowing_buffer_is_computed_exactly(pairs, request, monkeypatch):
     """With buffers far smaller than the survivors, the chunk loops compute every one of them."""
-    table, exact, _, pos, rot = convex_pairs
+    table, exact, _, pos, rot = request.getfixturevalue(pairs)
     monkeypatch.setattr(broadphase, "CAPACITY", 1e-3)
     monkeypatch.setattr(contacts, "GJK_SECOND_CAPACITY", 1e-3)  # and the second GJK stage's buffer
     # one posture at a time (the buffer of a posture's pairs), and the whole batch batch-last
@@ -105,11 +141,13 @@ def test_an_overflowing_buffer_is_computed_exactly(convex_pairs, monkeypatch):
     assert np.all(got[~near] >= 0.5 - 1e-7)
 
 
-def test_the_gradient_through_the_broad_phase_is_the_exact_one(convex_pairs):
+@pytest.mark.parametrize("pairs", PAIR_SETS)
+def test_the_gradient_through_the_broad_phase_is_the_exact_one(pairs, request):
     """Within the range each distance has the exact path's gradient (to GJK's accuracy on curved shapes)."""
-    table, exact, _, pos, rot = convex_pairs
+    table, exact, _, pos, rot = request.getfixturevalue(pairs)
     reach = 0.05
-    pos, rot = pos[:50], rot[:50]
+    n = 50 if pairs == "convex_pairs" else 150  # (fewer pairs: more postures, for as many near lanes)
+    pos, rot = pos[:n], rot[:n]
 
     def jac(reach):
         return np.asarray(
