@@ -279,13 +279,15 @@ def test_convex_distances_are_differentiable_where_apart(convex_geoms):
     pos[floor], rot[floor] = (0.0, 0.0, -1.0), np.eye(3)  # the plane below them all
     f = lambda p: pair_distances(table, p, jnp.asarray(rot, jnp.float32), max_dist=10.0)
     p0 = jnp.asarray(pos, jnp.float32)
-    assert np.all(np.asarray(jax.jit(f)(p0)) > 0.01)
-    J = np.asarray(jax.jit(jax.jacrev(f))(p0))  # (npair, ngeom, 3)
-    assert np.all(np.isfinite(J))
     eps = 1e-2  # GJK stops at a relative error of 1e-5: smaller steps measure its noise
     steps = np.zeros((m.ngeom * 3, m.ngeom, 3), np.float32)
     steps[np.arange(m.ngeom * 3), np.repeat(np.arange(m.ngeom), 3), np.tile(np.arange(3), m.ngeom)] = eps
-    out = np.asarray(jax.jit(jax.vmap(f))(jnp.concatenate([p0 + steps, p0 - steps])))
+    # p0 and its steps in one batch: one program of the distances (each program of the whole table compiles long)
+    out = np.asarray(jax.jit(jax.vmap(f))(jnp.concatenate([p0[None], p0 + steps, p0 - steps])))
+    assert np.all(out[0] > 0.01)
+    J = np.asarray(jax.jit(jax.jacrev(f))(p0))  # (npair, ngeom, 3)
+    assert np.all(np.isfinite(J))
+    out = out[1:]
     fd = (out[: len(steps)] - out[len(steps) :]) / (2 * eps)  # (ngeom * 3, npair)
     np.testing.assert_allclose(fd.T, J.reshape(len(g1), -1), atol=3e-3)
 
