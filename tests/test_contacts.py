@@ -279,13 +279,15 @@ def test_convex_distances_are_differentiable_where_apart(convex_geoms):
     pos[floor], rot[floor] = (0.0, 0.0, -1.0), np.eye(3)  # the plane below them all
     f = lambda p: pair_distances(table, p, jnp.asarray(rot, jnp.float32), max_dist=10.0)
     p0 = jnp.asarray(pos, jnp.float32)
-    assert np.all(np.asarray(jax.jit(f)(p0)) > 0.01)
-    J = np.asarray(jax.jit(jax.jacrev(f))(p0))  # (npair, ngeom, 3)
-    assert np.all(np.isfinite(J))
     eps = 1e-2  # GJK stops at a relative error of 1e-5: smaller steps measure its noise
     steps = np.zeros((m.ngeom * 3, m.ngeom, 3), np.float32)
     steps[np.arange(m.ngeom * 3), np.repeat(np.arange(m.ngeom), 3), np.tile(np.arange(3), m.ngeom)] = eps
-    out = np.asarray(jax.jit(jax.vmap(f))(jnp.concatenate([p0 + steps, p0 - steps])))
+    # p0 and its steps in one batch: one program of the distances (each program of the whole table compiles long)
+    out = np.asarray(jax.jit(jax.vmap(f))(jnp.concatenate([p0[None], p0 + steps, p0 - steps])))
+    assert np.all(out[0] > 0.01)
+    J = np.asarray(jax.jit(jax.jacrev(f))(p0))  # (npair, ngeom, 3)
+    assert np.all(np.isfinite(J))
+    out = out[1:]
     fd = (out[: len(steps)] - out[len(steps) :]) / (2 * eps)  # (ngeom * 3, npair)
     np.testing.assert_allclose(fd.T, J.reshape(len(g1), -1), atol=3e-3)
 
@@ -295,6 +297,9 @@ def test_ellipsoid_distances_follow_rotations(convex_geoms):
     m, g1, g2, table, _, _ = convex_geoms
     ell = {"point_ellipsoid", "segment_ellipsoid", "ellipsoid_ellipsoid"}
     rows = np.concatenate([table.kinds[k]["idx"] for k in ell])
+    # the ellipsoid pairs alone: the same closed forms as in the whole table, in a program a fraction of its size
+    table = build_pair_table(m, g1[rows], g2[rows])
+    assert set(table.kinds) == ell
     rng = np.random.default_rng(9)
     pos, rot = _random_scene(m, rng, 1)
     pos, rot = pos[0] * 1.2, rot[0]
@@ -314,7 +319,7 @@ def test_ellipsoid_distances_follow_rotations(convex_geoms):
     def f(w):  # each geom turned by the Cayley rotation of w[g] (about w[g] by 2 atan(|w[g]| / 2))
         K = skew(w) / 2
         R = jnp.linalg.solve(jnp.eye(3) - K, jnp.eye(3) + K)
-        return pair_distances(table, p0, jnp.einsum("gij,gjk->gik", R, r0))[rows]
+        return pair_distances(table, p0, jnp.einsum("gij,gjk->gik", R, r0))
 
     w0 = jnp.zeros((m.ngeom, 3), jnp.float32)
     d0 = np.asarray(jax.jit(f)(w0))
