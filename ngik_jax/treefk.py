@@ -37,6 +37,7 @@ cost reads are left out by XLA's fusion.
 
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import jax
@@ -44,7 +45,19 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["TreeModel", "supported", "build", "kinematics"]
+__all__ = ["TreeModel", "supported", "build", "kinematics", "LOOP_MODES"]
+
+LOOP_MODES = ("auto", "scan", "unroll")
+"""How :func:`kinematics` walks the depths: ``"unroll"`` writes every depth out
+(the program grows with the tree's depth), ``"scan"`` runs every stretch of
+hinge/slide depths as one ``lax.scan`` (padded to its widest depth), ``"auto"``
+splits a stretch into a few scans where its widths differ much (see
+:func:`_runs`). The default is ``"auto"``, or the environment variable
+``NGIK_TREEFK_LOOP`` read at import (for A/B timings: the loop is one XLA
+``while`` whose body runs once per depth; on a GPU each iteration launches its
+kernels)."""
+_LOOP = os.environ.get("NGIK_TREEFK_LOOP", "auto")
+_RUN_COST = 24  # node slots one more loop is worth in "auto" (its body is about one depth's program)
 
 _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
 _BALL, _FREE = int(mujoco.mjtJoint.mjJNT_BALL), int(mujoco.mjtJoint.mjJNT_FREE)
@@ -407,7 +420,144 @@ def _sph_local(g: dict, linear_input, lin, col, nb: int):
     return L, t
 
 
-def _core(tree: TreeModel, x, mocap_pos, mocap_quat, nb: int):
+def _width(lv: dict) -> int:
+    return lv["n_joint"] + lv["n_sph"] + lv["n_mocap"]
+
+
+def _runs(tree: TreeModel, mode: str) -> list[tuple[int, int]]:
+    """The half-open ranges of depths (indices into ``tree.levels``) that run as one ``lax.scan`` each.
+
+    Only depths of hinge and slide nodes below the first depth loop (ball,
+    free and mocap nodes stay written out). ``"scan"``: each maximal stretch
+    of them is one loop, padded to its widest depth; ``"auto"``: a stretch is
+    split where that saves more padded node slots than ``_RUN_COST`` per
+    extra loop (a dynamic programme over the split points); a range of one
+    depth is written out.
+    """
+    if mode not in LOOP_MODES:
+        raise ValueError(f"loop must be one of {LOOP_MODES}, got {mode!r}")
+    if mode == "unroll":
+        return []
+    lv = tree.levels
+    ok = [i >= 1 and d["n_sph"] == 0 and d["n_mocap"] == 0 for i, d in enumerate(lv)]
+    w = [_width(d) for d in lv]
+    stretches, i = [], 0
+    while i < len(lv):
+        if not ok[i]:
+            i += 1
+            continue
+        j = i
+        while j < len(lv) and ok[j]:
+            j += 1
+        stretches.append((i, j))
+        i = j
+    out = []
+    for a, b in stretches:
+        if mode == "scan":
+            parts = [(a, b)]
+        else:  # best[j]: (cost, cut) of levels a..j-1
+            best = {a: (0, None)}
+            for j in range(a + 1, b + 1):
+                best[j] = min((best[i][0] + (j - i) * max(w[i - 1 : j]) + _RUN_COST, i) for i in range(a, j))
+            parts, j = [], b
+            while j > a:
+                i = best[j][1]
+                parts.append((i, j))
+                j = i
+            parts.reverse()
+        out += [(i, j) for i, j in parts if j - i >= 2]
+    return out
+
+
+def _scan_run(levels, prev_R, prev_p, x, nb: int):
+    """Depths ``levels`` (hinge and slide nodes only) in one ``lax.scan``.
+
+    Every depth is padded to ``Wc`` rows (the widest of them and of the depth
+    above): the carry is the previous depth's pose, the per-depth constants
+    are the scanned inputs, and a coefficient that is zero at every depth is
+    skipped at trace time.
+
+    Returns:
+      ``(R, p, Wc)``: the poses of all depths, (len(levels) * Wc, *batch)
+      arrays in the entry lists' layout (depth-major), then the carry width.
+    """
+    bshape = x.shape[1:]
+    col = (slice(None),) + (None,) * nb
+    T = len(levels)
+    n_prev = prev_p[0].shape[0]
+    Wc = max([n_prev] + [d["n_joint"] for d in levels])
+    K = max(d["theta_idx"].shape[1] for d in levels)
+
+    def stack(key, shape, dtype=np.float32):
+        out = np.zeros((T, Wc) + shape, dtype)
+        for t, d in enumerate(levels):
+            a = d[key]
+            out[t, : len(a)][(slice(None),) + tuple(slice(0, s) for s in a.shape[1:])] = a
+        return out
+
+    tidx, tcoef, toff = stack("theta_idx", (K,), np.int32), stack("theta_coef", (K,)), stack("theta_off", ())
+    par = stack("parent", (), np.int32)
+    C = [stack(k, (3, 3)) for k in ("C0", "C1", "C2")]
+    D = [stack(k, (3,)) for k in ("d0", "d1", "d2", "d3")]
+    xs = dict(
+        off=toff,
+        par=par,
+        theta=[(tidx[..., k], tcoef[..., k]) for k in range(K) if np.any(tcoef[..., k])],
+        C=[
+            [[C[c][..., k, j] if np.any(C[c][..., k, j]) else None for c in range(3)] for j in range(3)]
+            for k in range(3)
+        ],
+        D=[[D[c][..., k] if np.any(D[c][..., k]) else None for c in range(4)] for k in range(3)],
+    )
+    xs = jax.tree_util.tree_map(jnp.asarray, xs)
+
+    def full(e):
+        return jnp.zeros((Wc,) + bshape, jnp.float32) if e is None else jnp.broadcast_to(e, (Wc,) + bshape)
+
+    def pad(e):
+        return jnp.pad(e, [(0, Wc - e.shape[0])] + [(0, 0)] * nb)
+
+    def body(carry, cs):
+        Rq, pq = carry
+        theta = cs["off"][col]
+        for idx, coef in cs["theta"]:
+            theta = theta + coef[col] * jnp.take(x, idx, axis=0, mode="clip")
+        c, s = jnp.cos(theta), jnp.sin(theta)
+        fac = (None, c, s, theta)
+
+        def comb(coefs):
+            out = None
+            for cf, f in zip(coefs, fac):
+                if cf is not None:
+                    out = _add(out, cf[col] if f is None else cf[col] * f)
+            return out
+
+        L = [[comb(cs["C"][k][j]) for j in range(3)] for k in range(3)]
+        tl = [comb(cs["D"][k]) for k in range(3)]
+        g = cs["par"]
+        Rp = [[jnp.take(e, g, axis=0, mode="clip") for e in rowv] for rowv in Rq]
+        pp = [jnp.take(e, g, axis=0, mode="clip") for e in pq]
+        R = [[None] * 3 for _ in range(3)]
+        p = [None] * 3
+        for i in range(3):
+            for j in range(3):
+                acc = None
+                for k in range(3):
+                    acc = _add(acc, _mul(Rp[i][k], L[k][j]))
+                R[i][j] = full(acc)
+            acc = pp[i]
+            for k in range(3):
+                acc = _add(acc, _mul(Rp[i][k], tl[k]))
+            p[i] = full(acc)
+        return (R, p), (R, p)
+
+    init = ([[pad(e) for e in rowv] for rowv in prev_R], [pad(e) for e in prev_p])
+    _, (R, p) = jax.lax.scan(body, init, xs)
+    flat = lambda e: e.reshape((T * Wc,) + bshape)  # noqa: E731
+    return [[flat(e) for e in rowv] for rowv in R], [flat(e) for e in p], Wc
+
+
+def _core(tree: TreeModel, x, mocap_pos, mocap_quat, nb: int, loop: str = "unroll"):
     """The kinematics of postures whose batch axes (``nb`` of them) are last.
 
     Args:
@@ -453,7 +603,28 @@ def _core(tree: TreeModel, x, mocap_pos, mocap_quat, nb: int):
             v = term if v is None else v + term
         return v
 
-    for lv in tree.levels:
+    runs = {a: b for a, b in _runs(tree, loop)}
+    remap = [0]  # node index -> row in the concatenated node arrays
+    li = 0
+    while li < len(tree.levels):
+        lv = tree.levels[li]
+        if li in runs:
+            b = runs[li]
+            R, p, Wc = _scan_run(tree.levels[li:b], prev_R, prev_p, x, nb)
+            base = sum(a.shape[0] for a in all_p[0])  # rows so far
+            for t in range(b - li):
+                remap += [base + t * Wc + r for r in range(_width(tree.levels[li + t]))]
+            for i in range(3):
+                for j in range(3):
+                    all_R[i][j].append(R[i][j])
+                all_p[i].append(p[i])
+            prev_R = [[e[(b - li - 1) * Wc : (b - li) * Wc] for e in rowv] for rowv in R]
+            prev_p = [e[(b - li - 1) * Wc : (b - li) * Wc] for e in p]
+            li = b
+            continue
+        li += 1
+        base = sum(a.shape[0] for a in all_p[0])
+        remap += list(range(base, base + _width(lv)))
         n = lv["n_joint"]
         ns = lv["n_sph"]
         R = [[None] * 3 for _ in range(3)]
@@ -531,8 +702,11 @@ def _core(tree: TreeModel, x, mocap_pos, mocap_quat, nb: int):
     node_R = [[jnp.concatenate(all_R[i][j]) for j in range(3)] for i in range(3)]
     node_p = [jnp.concatenate(all_p[i]) for i in range(3)]
 
+    remap = np.asarray(remap, np.int32)
+
     def frames(spec):
         anchor, M, off = spec
+        anchor = remap[anchor]
         nn = len(anchor)
         Ra = [[node_R[i][k][anchor] for k in range(3)] for i in range(3)]
         pa = [node_p[i][anchor] for i in range(3)]
@@ -562,8 +736,8 @@ def _assemble(frames, nb: int, extra=None, extra_args=()):
     return tuple(out) + tuple(jnp.moveaxis(a, 0, nb) if nb else a for a in more)
 
 
-def _plain(tree, x, mocap_pos, mocap_quat, extra=None, extra_args=()):
-    return _assemble(_core(tree, x, mocap_pos, mocap_quat, 0), 0, extra, extra_args)
+def _plain(tree, x, mocap_pos, mocap_quat, extra=None, extra_args=(), loop="unroll"):
+    return _assemble(_core(tree, x, mocap_pos, mocap_quat, 0, loop), 0, extra, extra_args)
 
 
 def _under_vmap(args) -> bool:
@@ -575,7 +749,9 @@ def _under_vmap(args) -> bool:
     return any(isinstance(a, BatchTracer) for a in args)
 
 
-def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size=None, extra_args=()):
+def kinematics(
+    tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size=None, extra_args=(), loop: str | None = None
+):
     """Body, site and geom poses of one posture.
 
     Written for one posture; under ``jax.vmap`` a custom batching rule runs
@@ -599,6 +775,9 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
       extra_args: arrays handed to ``extra`` after ``nb`` (e.g. the contact
         range): arguments, not closed over, so that they may be traced. Under
         ``jax.vmap`` a batched one has its batch axis last.
+      loop: how the depths run, one of :data:`LOOP_MODES` (None: the default,
+        ``"auto"`` unless ``NGIK_TREEFK_LOOP`` says otherwise). The results
+        agree to float32 rounding.
 
     Returns:
       ``(xpos (nbody,3), xmat (nbody,3,3), site_pos, site_mat, geom_pos, geom_mat)``,
@@ -608,9 +787,11 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
     args = (jnp.asarray(x, dtype), jnp.asarray(mocap_pos, dtype), jnp.asarray(mocap_quat, dtype))
 
     n_args = len(extra_args)
+    loop = _LOOP if loop is None else loop
+    _runs(tree, loop)  # checks the mode
 
     def plain(x, mp, mq, *ea):
-        return _plain(tree, x, mp, mq, extra, ea)
+        return _plain(tree, x, mp, mq, extra, ea, loop)
 
     def shapes_only(x, mp, mq, *ea):
         # Under vmap only the rule runs, but custom_vmap traces its function
@@ -629,7 +810,7 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
 
         xb, mpb, mqb = (last(a, bt) for a, bt in zip((x, mp, mq), in_batched))
         eab = tuple(jnp.moveaxis(a, 0, -1) if bt else a for a, bt in zip(ea, in_batched[3:]))
-        out = _assemble(_core(tree, xb, mpb, mqb, 1), 1, extra, eab)
+        out = _assemble(_core(tree, xb, mpb, mqb, 1, loop), 1, extra, eab)
         return out, (True,) * len(out)
 
     @jax.custom_jvp
@@ -641,6 +822,6 @@ def kinematics(tree: TreeModel, x, mocap_pos, mocap_quat, extra=None, extra_size
 
     @f.defjvp
     def _jvp(primals, tangents):
-        return jax.jvp(lambda *a: _plain(tree, *a[:3], extra, a[3:]), primals, tangents)
+        return jax.jvp(lambda *a: _plain(tree, *a[:3], extra, a[3:], loop), primals, tangents)
 
     return f(*args, *(jnp.asarray(a) for a in extra_args[:n_args]))

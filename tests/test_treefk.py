@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+import pytest
 from mujoco_oracle import check_against_mujoco
 
 import ngik_jax as nj
@@ -125,12 +126,73 @@ def test_gradient_matches_finite_differences(rng):
     np.testing.assert_allclose(np.asarray(Jb[1]), J, atol=1e-5)
 
 
+# A floating base, two branches of hinges (a ball joint in one), for the loop modes.
+CHAIN_XML = """
+<mujoco model="chain">
+  <compiler angle="radian" inertiafromgeom="true"/>
+  <default><geom type="sphere" size="0.02"/></default>
+  <worldbody>
+    <body name="base" pos="0 0 0.5">
+      <freejoint name="root"/>
+      <geom name="gb" type="sphere" size="0.05"/>
+      <body name="a1" pos="0.1 0 0" euler="0.1 0.2 0.3"><joint name="a1" axis="0 0 1"/>
+        <geom name="ga1" type="capsule" fromto="0 0 0 0.1 0 0" size="0.02"/>
+        <body name="a2" pos="0.1 0 0"><joint name="a2" axis="0 1 0" pos="0.01 0 0"/><geom/>
+          <body name="a3" pos="0.1 0 0" euler="0.3 0 0"><joint name="a3" axis="1 0 0"/><geom/>
+            <body name="a4" pos="0.1 0 0"><joint name="a4" type="slide" axis="1 0 0"/>
+              <geom name="ga4" type="sphere" size="0.03"/><site name="tip_a" pos="0.02 0 0"/>
+            </body>
+          </body>
+        </body>
+      </body>
+      <body name="b1" pos="-0.1 0 0"><joint name="b1" axis="0 0 1"/><geom/>
+        <body name="b2" pos="-0.1 0 0"><joint name="b2" type="ball"/><geom/>
+          <body name="b3" pos="-0.1 0 0"><joint name="b3" axis="0 1 0"/><geom/>
+            <body name="b4" pos="-0.1 0 0"><joint name="b4" axis="1 0 0"/>
+              <geom name="gb4" type="sphere" size="0.03"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.mark.parametrize("xml", ["corners", "chain"])
+def test_loop_modes_agree(xml, rng):
+    """The depths written out, in one scan, or in the "auto" split: the same poses (and JVPs) to rounding."""
+    if xml == "corners":
+        robot = nj.load_robot(CORNERS_XML)
+    else:
+        robot = nj.load_robot(CHAIN_XML, motors=["root", "a1", "a2", "a3", "a4", "b1", "b2", "b3", "b4"])
+    tree = kinematics._state(robot)["tree"]
+    assert treefk._runs(tree, "unroll") == []
+    assert treefk._runs(tree, "scan")  # something loops
+    w = nj.default_world(robot)
+    mp, mq = jnp.asarray(w.mocap_pos, jnp.float32), jnp.asarray(w.mocap_quat, jnp.float32)
+    Q = jnp.asarray(robot.random_postures(rng, 7), jnp.float32)
+    V = jnp.asarray(rng.normal(size=Q.shape), jnp.float32)
+    got = {}
+    for mode in treefk.LOOP_MODES:
+        fk = lambda q, mode=mode: treefk.kinematics(tree, q, mp, mq, loop=mode)  # noqa: E731
+        got[mode] = (jax.vmap(fk)(Q), fk(Q[0]), jax.jvp(fk, (Q[1],), (V[1],))[1])
+    for mode in ("scan", "auto"):
+        for a, b in zip(jax.tree_util.tree_leaves(got["unroll"]), jax.tree_util.tree_leaves(got[mode])):
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=2e-6)
+    with pytest.raises(ValueError, match="loop"):
+        treefk.kinematics(tree, Q[0], mp, mq, loop="fast")
+
+
 def test_icub_tree_reads_motors():
     """The iCub's coupling is folded into the tree (it reads the motor vector)."""
     robot = nj.robots.icub("table")
     tree = kinematics._state(robot)["tree"]
     assert tree.reads == "motors"
     assert len(tree.levels) == 14  # 15 body depths, a fixed body folded away
+    # "auto" loops over the narrow depths (1 to 4 nodes) and the wide ones (8 to 10, the hands) apart
+    assert treefk._runs(tree, "auto") == [(1, 10), (10, 14)]
 
 
 # A floating base (free joint) carrying a ball joint off its origin after a
