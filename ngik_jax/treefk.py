@@ -499,17 +499,26 @@ def _scan_run(levels, prev_R, prev_p, x, nb: int):
     par = stack("parent", (), np.int32)
     C = [stack(k, (3, 3)) for k in ("C0", "C1", "C2")]
     D = [stack(k, (3,)) for k in ("d0", "d1", "d2", "d3")]
+    # the angles of every depth do not depend on the parents: computed before
+    # the loop, so that cos and sin are evaluated once (inside the loop XLA's
+    # CPU backend fuses them into each of the 12 entries' loops, 12 times over)
+    tcol = (slice(None), slice(None)) + (None,) * nb
+    theta = jnp.asarray(toff)[tcol]
+    for k in range(K):
+        if np.any(tcoef[..., k]):
+            theta = theta + jnp.asarray(tcoef[..., k])[tcol] * x[tidx[..., k]]
     xs = dict(
-        off=toff,
         par=par,
-        theta=[(tidx[..., k], tcoef[..., k]) for k in range(K) if np.any(tcoef[..., k])],
+        c=jnp.cos(theta),
+        s=jnp.sin(theta),
+        theta=theta if any(np.any(D[3][..., k]) for k in range(3)) else None,
         C=[
             [[C[c][..., k, j] if np.any(C[c][..., k, j]) else None for c in range(3)] for j in range(3)]
             for k in range(3)
         ],
         D=[[D[c][..., k] if np.any(D[c][..., k]) else None for c in range(4)] for k in range(3)],
     )
-    xs = jax.tree_util.tree_map(jnp.asarray, xs)
+    xs = jax.tree_util.tree_map(jnp.asarray, xs)  # None entries stay None (zero)
 
     def full(e):
         return jnp.zeros((Wc,) + bshape, jnp.float32) if e is None else jnp.broadcast_to(e, (Wc,) + bshape)
@@ -519,11 +528,7 @@ def _scan_run(levels, prev_R, prev_p, x, nb: int):
 
     def body(carry, cs):
         Rq, pq = carry
-        theta = cs["off"][col]
-        for idx, coef in cs["theta"]:
-            theta = theta + coef[col] * jnp.take(x, idx, axis=0, mode="clip")
-        c, s = jnp.cos(theta), jnp.sin(theta)
-        fac = (None, c, s, theta)
+        fac = (None, cs["c"], cs["s"], cs["theta"])
 
         def comb(coefs):
             out = None
