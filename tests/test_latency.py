@@ -64,7 +64,9 @@ def test_the_solve_program_stays_small():
     """The iCub's reach solve lowers to at most a recorded size: a regression here is a compile-time regression.
 
     Measured 2026-12-24 (xNES, population 300, the README's reach cost):
-    6 356 lines of StableHLO; the bound leaves 25 % headroom.
+    6 356 lines of StableHLO, 5 990 at 1b7f69b; 4 128 once the tree
+    kinematics' depths ran as loops (``treefk``'s ``loop="auto"``). The bound
+    leaves some 6 % headroom: growth fails here.
     """
     robot = nj.robots.icub()
     cost = nj.compose(
@@ -73,4 +75,4 @@ def test_the_solve_program_stays_small():
         reach=nj.costs.position(robot, "l_palm", (0.25, 0.2, 0.15), weight=1e4),
     )
     lines = nj.Solver(robot, cost, max_evals=3000).lower_solve().as_text().count("\n")
-    assert lines < 8_000, f"the solve program grew to {lines} lines of StableHLO (bound 8 000)"
+    assert lines < 4_400, f"the solve program grew to {lines} lines of StableHLO (bound 4 400)"
