@@ -26,7 +26,9 @@ another implementation of the contact module (for example the golden-section
 version, ``git show 2940c52:ngik_jax/contacts.py > old.py``), for a
 before/after ratio measured in the same run; ``--baseline-treefk FILE`` does
 the same for the tree kinematics (``git show 6576104:ngik_jax/treefk.py``),
-alone or together with ``--baseline-contacts``.
+alone or together with ``--baseline-contacts``; ``--treefk-loops unroll,auto``
+times every function once per loop mode of :mod:`ngik_jax.treefk` (the depths
+written out or as ``lax.scan`` loops), interleaved in one run.
 
 JAX picks the device (set ``JAX_PLATFORMS=cpu`` to force the CPU); the device
 name is reported. Outputs, in ``--out`` (default ``benchmarks/results``):
@@ -213,13 +215,28 @@ def module_forward(robot, treefk_module, contacts_module, tree, table, *, fused:
     return forward
 
 
-def build_functions(robot, world, contacts_module=None, treefk_module=None) -> dict:
+def _with_loop(fn, mode: str):
+    """``fn`` traced with :mod:`ngik_jax.treefk`'s default loop mode set to ``mode``."""
+    from ngik_jax import treefk
+
+    def run(Q):
+        old, treefk._LOOP = treefk._LOOP, mode
+        try:
+            return fn(Q)
+        finally:
+            treefk._LOOP = old
+
+    return run
+
+
+def build_functions(robot, world, contacts_module=None, treefk_module=None, raw: bool = False) -> dict:
     """The jitted batch functions (a), (b), (c): ``fn(Q (B, n_motors)) -> array``.
 
     With ``contacts_module``, (b) and (c) use its ``build_pair_table`` and
     ``pair_distances`` instead of the library's; with ``treefk_module``, (a),
     (b) and (c) use its ``build`` and ``kinematics`` (the tree kinematics
-    path) instead of the library's (see :func:`module_forward`).
+    path) instead of the library's (see :func:`module_forward`). With
+    ``raw``, the vmapped functions are returned unjitted.
     """
     import jax
     import jax.numpy as jnp
@@ -261,7 +278,7 @@ def build_functions(robot, world, contacts_module=None, treefk_module=None) -> d
     for name, f in fns.items():
         if contacts_module is not None and treefk_module is None and name == "kinematics":
             continue
-        out[name] = jax.jit(jax.vmap(f))
+        out[name] = jax.vmap(f) if raw else jax.jit(jax.vmap(f))
     return out
 
 
@@ -422,6 +439,11 @@ def main(argv=None) -> dict:
     )
     parser.add_argument("--skip-c", action="store_true", help="skip the C MuJoCo peer")
     parser.add_argument(
+        "--treefk-loops",
+        help="comma-separated ngik_jax.treefk loop modes (auto, scan, unroll) to time side by side, "
+        "e.g. unroll,auto: each function once per mode, timed interleaved in this one process",
+    )
+    parser.add_argument(
         "--use-cache",
         action="store_true",
         help="allow JAX's persistent compilation cache (compile times are then cache loads)",
@@ -452,6 +474,12 @@ def main(argv=None) -> dict:
 
     table = build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2) if robot.npair else None
     entries = build_functions(robot, world)
+    if args.treefk_loops:
+        entries = {
+            f"{name} [{mode}]": jax.jit(_with_loop(fn, mode))
+            for mode in args.treefk_loops.split(",")
+            for name, fn in build_functions(robot, world, raw=True).items()
+        }
     if args.baseline_contacts or args.baseline_treefk:
         base = build_functions(
             robot,

@@ -33,6 +33,16 @@ backend runs one tiny ``dot`` at a time); gathers of parent nodes get a
 per-posture zero added to their indices so that ``jax.vmap`` batches them
 batch-major (see :func:`ngik_jax.contacts.pair_distances`). Outputs that no
 cost reads are left out by XLA's fusion.
+
+Depths of hinge and slide nodes run as ``lax.scan`` loops (``loop="auto"``,
+see :data:`LOOP_MODES`): the program no longer grows with the tree's depth.
+The iCub's 13 such depths run as two scans (widths 1 to 4, then the hands' 8
+to 10): its solve program went from 5 990 to 4 128 lines of StableHLO, its
+compile on the 2-core CPU from about 9.4 to 6.1 CPU seconds, the Newton
+polish's (1 000 problems) from 81 to 28 CPU seconds without XLA's
+constant-folding alarm, and the warm full cost got 1.6 to 2.5 times faster
+on that CPU (the angles' cos and sin are computed before the loop, once).
+``loop="unroll"`` is the code written out per depth, for A/B timings.
 """
 
 from __future__ import annotations

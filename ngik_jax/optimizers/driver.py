@@ -440,6 +440,9 @@ def _run(
     dyn: _Dynamic,
 ) -> MinimizeResult:
     """The whole run as one program (inlined when called under an outer jit)."""
+    # one jit of the objective: the aux template's shape trace and the loop's call share
+    # its trace (the cost's Python runs once, not twice); XLA inlines the call
+    objective = jax.jit(objective)
     end = jax.lax.while_loop(
         lambda c: c.stop_reason == STOP_RUNNING,
         lambda c: _generation(optimizer, objective, cfg, dyn, c),
