@@ -343,11 +343,12 @@ def polish(
                 c, J = jnp.zeros((0,), x0.dtype), jnp.zeros((0, d_), x0.dtype)
             else:
                 # the CLEARANCE_PAIRS smallest clearances at x, and at the shifted
-                # postures (a plain batched pass, not inside the gradient's, that
-                # writes out only those: both much cheaper on the CPU)
-                c_all = jnp.asarray(clearances(x), x0.dtype)
+                # postures: one plain batched pass over x and them (not inside the
+                # gradient's: much cheaper on the CPU; one trace of the contacts)
+                C_all = jax.vmap(lambda y: jnp.asarray(clearances(y), x0.dtype))(X)
+                c_all = C_all[0]
                 _, near = jax.lax.top_k(-c_all, min(CLEARANCE_PAIRS, c_all.shape[0]))
-                C = jax.vmap(lambda y: jnp.asarray(clearances(y), x0.dtype)[near])(X[1:])
+                C = C_all[1:, near]
                 c = c_all[near]
                 J = ((C - c[None, :]) / _FD_STEP).T  # (k, d)
             return g, _newton_model(H, J, c, g != 0)
