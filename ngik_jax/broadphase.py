@@ -45,7 +45,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["CAPACITY", "bounding_box", "bounding_capsule", "capacity", "compute_where"]
+__all__ = [
+    "CAPACITY",
+    "POLICIES",
+    "PLATFORM_DEFAULT",
+    "policy",
+    "SPHERE_CAPACITY",
+    "bounding_box",
+    "bounding_capsule",
+    "bounding_sphere",
+    "capacity",
+    "compute_where",
+    "culls",
+]
 
 CAPACITY = 1 / 256
 """The narrow phase's buffer, as a fraction of the (posture, pair) lanes of a pair kind.
@@ -59,6 +71,47 @@ when none survive); each GJK pair kind runs its own loop of passes
 16-motor ALOHA (1.1 %). With a loop per kind, 1/256 against 1/64 in one
 loop, in one run: Jaco 76 900 against 59 800 postures/s (1/128: 70 400),
 the ALOHA 12 100 against 12 000 (a loaded machine)."""
+
+SPHERE_CAPACITY = 1 / 16
+"""The buffer of the bounding-capsule-and-box stage, as a fraction of a pair kind's lanes.
+
+The lanes whose bounding spheres come within the contact range (on the
+ALOHA's meshes at a range of 0 some 15 %) are bounded again, finer, in
+passes of this many lanes (:func:`for_lanes`)."""
+
+POLICIES = ("all", "meshes", "none")
+"""Which GJK pair kinds the broad phase culls: ``"all"`` of them, only those with a mesh side
+(``"meshes"``: their narrow phase is the expensive one), or ``"none"`` (every pair exact)."""
+
+PLATFORM_DEFAULT = {"cpu": "all"}
+"""The policy of ``broad_phase=True`` (``load_robot``'s default) by JAX platform; ``"all"`` where unlisted.
+
+Measured on the 2-core CPU, batch 3000: culling every GJK kind is the fastest
+there (the ALOHA's meshes, the Jaco's meshes and cylinders). Robots without
+GJK kinds (the iCub: capsules, spheres and boxes, all closed forms) pass no
+contact range at all, whatever the policy."""
+
+
+def policy(broad_phase, platform: str | None = None) -> str:
+    """The broad-phase policy (one of :data:`POLICIES`) of a robot's ``broad_phase`` on ``platform``
+    (default: JAX's default backend): True gives :data:`PLATFORM_DEFAULT`'s, False ``"none"``, a policy itself."""
+    if broad_phase is True:
+        platform = jax.default_backend() if platform is None else platform
+        return PLATFORM_DEFAULT.get(platform, "all")
+    if broad_phase is False:
+        return "none"
+    if broad_phase not in POLICIES:
+        raise ValueError(f"unknown broad-phase policy {broad_phase!r}; valid: True, False, {', '.join(POLICIES)}")
+    return broad_phase
+
+
+def culls(policy: str, shape_a: str, shape_b: str) -> bool:
+    """Whether ``policy`` culls a GJK kind of these two shapes."""
+    return policy == "all" or (policy == "meshes" and "mesh" in (shape_a, shape_b))
+
+
+SPHERES = True
+"""Cull by bounding spheres first (the three stages of :func:`ngik_jax.contacts._gjk_culled`)."""
 
 _SLACK = 1e-5
 """Bounding radii are grown by this (m) and by the same fraction, so float32 rounding never makes a bound too high."""
@@ -154,6 +207,50 @@ def bounding_capsule(shape: str, p: dict, i: int, hull: np.ndarray | None = None
     else:
         raise ValueError(f"unknown shape {shape!r}")
     return np.asarray(c, np.float64), np.asarray(ax, np.float64), float(half), float(r) * (1.0 + _SLACK) + _SLACK
+
+
+def _fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """A sphere enclosing ``points`` (V, 3): ``(centre, radius)``, near the smallest.
+
+    Candidate centres (the bounding box's centre, the points' mean, and a few
+    hundred steps of Badoiu and Clarkson's iteration towards the smallest
+    enclosing ball's centre); each gets the radius of its farthest point, so
+    every candidate encloses the points, and the smallest is kept.
+    """
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    cands = [0.5 * (P.max(0) + P.min(0)), P.mean(0)]
+    c = cands[0].copy()
+    for k in range(1, 400):
+        far = P[np.argmax(np.sum((P - c) ** 2, 1))]
+        c = c + (far - c) / (k + 1)
+    cands.append(c)
+    best = min(((float(np.sqrt(np.max(np.sum((P - x) ** 2, 1)))), i) for i, x in enumerate(cands)))
+    return cands[best[1]], best[0]
+
+
+def bounding_sphere(shape: str, p: dict, i: int, hull: np.ndarray | None = None):
+    """A sphere enclosing one geom's core shape, in the geom's frame: ``(centre (3,), radius)`` (m).
+
+    The broad phase's first, cheapest test (one distance per (posture, pair)
+    between the geoms' sphere centres, placed in the world once per geom).
+    The radius is grown like :func:`bounding_capsule`'s.
+    """
+    zero = np.zeros(3)
+    if shape == "point":
+        c, r = zero, 0.0
+    elif shape == "segment":
+        c, r = zero, float(p["h"][i])
+    elif shape == "cylinder":
+        c, r = zero, math.hypot(float(p["r"][i]), float(p["h"][i]))
+    elif shape == "ellipsoid":
+        c, r = zero, float(np.max(p["size"][i]))
+    elif shape == "box":
+        c, r = zero, float(np.linalg.norm(np.asarray(p["size"][i], np.float64)))
+    elif shape == "mesh":
+        c, r = _fit_sphere(hull)
+    else:
+        raise ValueError(f"unknown shape {shape!r}")
+    return np.asarray(c, np.float64), float(r) * (1.0 + _SLACK) + _SLACK
 
 
 def _fit_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -255,3 +352,39 @@ def compute_where(masks, inputs, consts, per_pair, narrow, outputs, fraction: fl
     init = [jax.tree.map(lambda s, n=n: jnp.zeros((n,) + tuple(s.shape), s.dtype), out) for n, out in zip(ns, outputs)]
     _, outs = jax.lax.while_loop(lambda s: s[0] < passes, body, (jnp.zeros((), jnp.int32), init))
     return outs
+
+
+def for_lanes(mask: jax.Array, k: int, body, carry, count=None):
+    """Call ``body(lanes, carry) -> carry`` on the true lanes of ``mask`` in passes of ``k`` lanes.
+
+    ``lanes`` is a (k,) int32 array of lane indices, the last pass padded with
+    ``mask.shape[0]`` (one past the last lane: mask the results with ``lanes
+    < n`` or scatter them with ``mode="drop"``). ``mask`` may also be given as
+    ``(order, count)``, lane indices in a buffer padded with ``n`` and how many
+    are real (``count`` then given too).
+    """
+    if count is None:
+        n = int(mask.shape[0])
+        order, count = _order(mask, k * (-(-n // k)))
+    else:
+        order = mask
+    passes = (count + k - 1) // k
+
+    def step(state):
+        j, c = state
+        return j + 1, body(jax.lax.dynamic_slice(order, (j * k,), (k,)), c)
+
+    return jax.lax.while_loop(lambda s: s[0] < passes, step, (jnp.zeros((), jnp.int32), carry))[1]
+
+
+def append(buf: jax.Array, count, lanes: jax.Array, keep: jax.Array, n: int):
+    """``buf`` with ``lanes[keep]`` written from position ``count`` on; the new count.
+
+    ``buf`` must hold ``len(lanes)`` entries past the last real one (its
+    length at least the lanes there can ever be plus ``len(lanes)``), so the
+    write is never clamped; entries past the count are padding (``n``).
+    """
+    k = int(lanes.shape[0])
+    idx, got = _order(keep, k)
+    picked = jnp.where(jnp.arange(k) < got, lanes[jnp.minimum(idx, k - 1)], n)
+    return jax.lax.dynamic_update_slice(buf, picked.astype(buf.dtype), (count,)), count + got

@@ -62,7 +62,15 @@ import numpy as np
 
 from ngik_jax import broadphase, convex
 
-__all__ = ["PairTable", "build_pair_table", "distances", "pair_distances", "pair_kind", "geom_supported"]
+__all__ = [
+    "PairTable",
+    "build_pair_table",
+    "culled_kinds",
+    "distances",
+    "pair_distances",
+    "pair_kind",
+    "geom_supported",
+]
 
 _S, _C, _B, _P = (
     int(mujoco.mjtGeom.mjGEOM_SPHERE),
@@ -253,6 +261,31 @@ def _capsule_table(g: dict, ga: np.ndarray, gb: np.ndarray, hulls: dict, fits: d
     return cap
 
 
+def _sphere_table(g: dict, ga: np.ndarray, gb: np.ndarray, hulls: dict) -> dict:
+    """The bounding spheres of a GJK kind's core shapes, per geom (:func:`ngik_jax.broadphase.bounding_sphere`).
+
+    ``geoms`` (u,) the kind's distinct geoms, ``centre`` (u, 3) their spheres'
+    centres in their frames, ``ia``/``ib`` (n,) each pair's two geoms' rows
+    in those, ``rad`` (n,) the two radii summed.
+    """
+    fit = {}
+    for side, geoms in (("a", ga), ("b", gb)):
+        for i, geom in enumerate(map(int, geoms)):
+            if geom not in fit:
+                fit[geom] = broadphase.bounding_sphere(g[f"shape_{side}"], g[f"p{side}"], i, hulls.get(geom))
+    ids = np.array(sorted(fit), np.int32)
+    row = {geom: k for k, geom in enumerate(ids.tolist())}
+    ia = np.array([row[int(x)] for x in ga], np.int32)
+    ib = np.array([row[int(x)] for x in gb], np.int32)
+    return dict(
+        geoms=ids,
+        centre=np.array([fit[int(x)][0] for x in ids], np.float32).reshape(-1, 3),
+        ia=ia,
+        ib=ib,
+        rad=np.array([fit[int(a)][1] + fit[int(b)][1] for a, b in zip(ga, gb)], np.float32),
+    )
+
+
 def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) -> PairTable:
     """Group the declared pairs by distance kind.
 
@@ -310,6 +343,7 @@ def build_pair_table(m: mujoco.MjModel, geom1: np.ndarray, geom2: np.ndarray) ->
                     iters=GJK_ITERATIONS["curved" if {sa, sb} & set(_CURVED) else "flat"],
                 )
                 kinds[k]["cap"] = _capsule_table(kinds[k], ga, gb, hulls, fits)
+                kinds[k]["sph"] = _sphere_table(kinds[k], ga, gb, hulls)
                 kinds[k]["real"] = np.arange(len(idx)) < len(groups[k])  # the rest pad to a whole number of lanes
     order = np.concatenate([g["idx"] for g in kinds.values()]) if kinds else np.zeros(0, np.int32)
     perm = np.zeros(len(geom1), np.int32)
@@ -350,9 +384,11 @@ def _seg_seg(p1, d1, a, p2, d2, e):
     """
     r = _sub(p1, p2)
     b, c, f = _dot(d1, d2), _dot(d1, r), _dot(d2, r)
+    host = isinstance(a, np.ndarray) and isinstance(e, np.ndarray)
+    xp = np if host else jnp  # per-lane lengths (gathered by the broad phase) are traced
     a_pt, e_pt = a <= _EPS_LEN2, e <= _EPS_LEN2
-    inv_a = np.where(a_pt, 0.0, 1.0 / np.maximum(a, _EPS_LEN2)).astype(np.float32)
-    inv_e = np.where(e_pt, 0.0, 1.0 / np.maximum(e, _EPS_LEN2)).astype(np.float32)
+    inv_a = xp.where(a_pt, 0.0, 1.0 / xp.maximum(a, _EPS_LEN2)).astype(np.float32)
+    inv_e = xp.where(e_pt, 0.0, 1.0 / xp.maximum(e, _EPS_LEN2)).astype(np.float32)
     ae = (a * e).astype(np.float32)
     denom = ae - b * b  # = ae sin^2(angle): 0 for parallel segments (and points)
     ok = denom > 1e-7 * ae + 1e-20
@@ -361,7 +397,7 @@ def _seg_seg(p1, d1, a, p2, d2, e):
     s = jnp.where(t < 0.0, jnp.clip(-c * inv_a, 0.0, 1.0), s)
     s = jnp.where(t > 1.0, jnp.clip((b - c) * inv_a, 0.0, 1.0), s)
     t = jnp.clip(t, 0.0, 1.0)
-    if np.any(e_pt):  # second segment a point: closest point on the first to it
+    if not host or np.any(e_pt):  # second segment a point: closest point on the first to it
         s = jnp.where(e_pt, jnp.clip(-c * inv_a, 0.0, 1.0), s)
         t = jnp.where(e_pt, 0.0, t)
     v = tuple(r[i] + d1[i] * s - d2[i] * t for i in range(3))
@@ -635,13 +671,14 @@ def _gjk_run(groups: list[dict], Rrs, crs, cst, nb: int):
     return convex.gjk(support_a, support_b, (Rr, cr, [({}, {}) for _ in groups]), tuple(-x for x in cr), iters)
 
 
-GJK_FIRST_ITERATIONS = 8
-"""On the broad phase's survivors GJK runs this many iterations on every lane,
-then the rest of its iterations only on the lanes still changing, compacted
-again (:data:`GJK_SECOND_CAPACITY` of them a chunk): on the ALOHA's
-survivors 2 % of the lanes were not done after 8 iterations, 0.4 % after 10."""
-GJK_SECOND_CAPACITY = 1 / 8
-"""The second GJK stage's buffer, as a fraction of the first stage's lanes."""
+GJK_STAGES = ((4, 1.0), (4, 3 / 8), (8, 1 / 8))
+"""On the broad phase's survivors GJK runs in stages of ``(iterations, buffer)``:
+the first stage's iterations on every lane, each later stage's only on the
+lanes not done after the stages before, compacted into a buffer of that
+fraction of the previous stage's lanes (in as many passes as they need). On
+the ALOHA's survivors (a range of 0) 70 % of the lanes were done after 4
+iterations, 92 % after 8 and 99 % after 11. The iterations add up to
+:data:`GJK_ITERATIONS` (the rest are dropped)."""
 
 
 def _split_state(state, offsets):
@@ -659,8 +696,41 @@ def _join_state(parts):
     return (*arrays, (Rr, cr, [p[1] for p in parts]))
 
 
+def _gjk_more(groups: list[dict], parts, stages):
+    """Continue GJK states (one per group) through ``stages`` (see :data:`GJK_STAGES`) on the lanes not done."""
+    if not stages:
+        return parts
+    (its, fraction), rest = stages[0], stages[1:]
+    ident = lambda c: c  # noqa: E731
+    todo = [~convex.gjk_done(_join_state([p])) for p in parts]
+    shapes = [jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape[1:], a.dtype), p) for p in parts]
+
+    def more(got, _):
+        offsets = _offsets([g[0][2] for g in got])
+        sa, sb = _gjk_supports(groups, offsets, ident, 0)
+        return _gjk_more(groups, _split_state(convex.gjk_iterate(sa, sb, _join_state(got), its), offsets), rest)
+
+    done = broadphase.compute_where(todo, parts, [{} for _ in parts], [1] * len(parts), more, shapes, fraction)
+    return [
+        jax.tree.map(lambda new, old, t=t: jnp.where(t.reshape(t.shape + (1,) * (old.ndim - 1)), new, old), d, p)
+        for d, p, t in zip(done, parts, todo)
+    ]
+
+
+def _gjk_stages(iters: int) -> list:
+    """:data:`GJK_STAGES` cut to ``iters`` iterations in all."""
+    out, left = [], iters
+    for its, fraction in GJK_STAGES:
+        if left > 0:
+            out.append((min(its, left), fraction))
+            left -= its
+    if left > 0:  # the schedule is shorter than the kind's iterations: the last stage runs the rest
+        out[-1] = (out[-1][0] + left, out[-1][1])
+    return out
+
+
 def _gjk_two_stage(groups: list[dict], Rrs, crs, lane):
-    """GJK on gathered lanes: a first stage on all, the remaining iterations only where GJK is not done.
+    """GJK on gathered lanes in stages (:data:`GJK_STAGES`): each stage's iterations only where GJK is not done.
 
     The same result as :func:`_gjk_run` (a lane that is done no longer changes).
     """
@@ -669,30 +739,15 @@ def _gjk_two_stage(groups: list[dict], Rrs, crs, lane):
     cr = tuple(_cat([c[i] for c in crs]) for i in range(3))
     ident = lambda c: c  # noqa: E731
     support_a, support_b = _gjk_supports(groups, offsets, ident, 0)
-    iters = max(g["iters"] for g in groups)
-    first = min(GJK_FIRST_ITERATIONS, iters)
+    stages = _gjk_stages(max(g["iters"] for g in groups))
     state = convex.gjk_iterate(
-        support_a, support_b, convex.gjk_start(support_a, support_b, (Rr, cr, list(lane)), tuple(-x for x in cr)), first
+        support_a,
+        support_b,
+        convex.gjk_start(support_a, support_b, (Rr, cr, list(lane)), tuple(-x for x in cr)),
+        stages[0][0],
     )
-    if iters > first:
-        parts = _split_state(state, offsets)
-        todo = [~convex.gjk_done(_join_state([p])) for p in parts]
-        shapes = [jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape[1:], a.dtype), p) for p in parts]
-
-        def more(got, _):
-            sa, sb = _gjk_supports(groups, _offsets([g[0][2] for g in got]), ident, 0)
-            return _split_state(
-                convex.gjk_iterate(sa, sb, _join_state(got), iters - first), _offsets([g[0][2] for g in got])
-            )
-
-        done = broadphase.compute_where(
-            todo, parts, [{} for _ in parts], [1] * len(parts), more, shapes, GJK_SECOND_CAPACITY
-        )
-        parts = [
-            jax.tree.map(lambda new, old, t=t: jnp.where(t.reshape(t.shape + (1,) * (old.ndim - 1)), new, old), d, p)
-            for d, p, t in zip(done, parts, todo)
-        ]
-        state = _join_state(parts)
+    if len(stages) > 1:
+        state = _join_state(_gjk_more(groups, _split_state(state, offsets), stages[1:]))
     return convex.gjk_result(state), offsets
 
 
@@ -773,6 +828,134 @@ def _gjk_exact_near(groups: list[dict], Rrs, crs, masks):
     return [d.reshape(s) for d, s in zip(exact(flat, masks), shapes)]
 
 
+def _pose_of_lanes(g: dict, P, R, lanes, per_pair: int):
+    """B's pose in A's frame on the given lanes (lane ``l``: pair ``l // per_pair``), from the kind's geoms'
+    poses ``P`` (3 arrays (u, *batch)) and ``R`` (3 x 3 nested lists of them): ``(Rr, cr)`` as in
+    :func:`_relative_pose`, and the lanes' pairs."""
+    n = int(np.shape(g["sph"]["ia"])[0]) * per_pair
+    safe = jnp.minimum(lanes, n - 1)
+    pair, b = safe // per_pair, safe % per_pair
+    fa = jnp.asarray(g["sph"]["ia"])[pair] * per_pair + b
+    fb = jnp.asarray(g["sph"]["ib"])[pair] * per_pair + b
+    flat = lambda x, f: x.reshape(-1)[f]  # noqa: E731
+    cA = tuple(flat(c, fa) for c in P)
+    cB = tuple(flat(c, fb) for c in P)
+    RB = [[flat(R[i][j], fb) for j in range(3)] for i in range(3)]
+    diff = _sub(cB, cA)
+    if g["shape_a"] == "point":
+        return (RB, diff), pair
+    RA = [[flat(R[i][j], fa) for j in range(3)] for i in range(3)]
+    Rr = [[sum(RA[k][i] * RB[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    return (Rr, tuple(sum(RA[k][i] * diff[k] for k in range(3)) for i in range(3))), pair
+
+
+def _gjk_culled(g: dict, pos, axes, take, cst, nb: int, contact_range):
+    """One GJK kind's signed distances through the broad phase's three stages (:mod:`ngik_jax.broadphase`).
+
+    1. Bounding spheres, on every (posture, pair) lane: their centres are put
+       in the world once per geom, then one distance per lane.
+    2. Bounding capsules and boxes (:func:`_capsule_bound`), only on the lanes
+       whose spheres come within the contact range, compacted in passes of
+       :data:`~ngik_jax.broadphase.SPHERE_CAPACITY` of the lanes; the lanes
+       they leave within the range are appended to a list.
+    3. GJK (:func:`_gjk_two_stage`) on that list, in passes of
+       :data:`~ngik_jax.broadphase.CAPACITY` of the lanes.
+
+    Each lane reports the result of the last stage it reached: a lower bound
+    of at least the range, or the exact distance. Differentiated in closed
+    form: the bounds by their own derivatives, GJK's distance by
+    :func:`_distance_jvp`.
+    """
+    sph, cap = g["sph"], g["cap"]
+    geoms = sph["geoms"]
+    P = tuple(take(c, geoms) for c in pos)
+    R = [[take(axes(i, j), geoms) for j in range(3)] for i in range(3)]
+    batch = tuple(np.shape(P[0])[1:])
+    per_pair = int(np.prod(batch, dtype=int))
+    npairs = len(sph["ia"])
+    n = npairs * per_pair
+    radii = cst(g["rad_a"] + g["rad_b"])
+    rng = jnp.asarray(contact_range, jnp.float32)
+
+    # 1. spheres (the world centres of the kind's geoms' spheres, then a distance per lane)
+    cen = [cst(sph["centre"][:, j]) for j in range(3)]
+    W = tuple(P[i] + R[i][0] * cen[0] + R[i][1] * cen[1] + R[i][2] * cen[2] for i in range(3))
+    dW = _sub(tuple(take(w, sph["ib"]) for w in W), tuple(take(w, sph["ia"]) for w in W))
+    spheres = _safe_sqrt(_dot(dW, dW)) - cst(sph["rad"])
+    near = (spheres - radii < rng) & cst(g["real"])
+    consts = (_lane_params(g["pa"]), _lane_params(g["pb"]))
+    rad_of = jnp.asarray(g["rad_a"] + g["rad_b"])
+    k1 = broadphase.capacity(n, broadphase.SPHERE_CAPACITY)
+    k2 = broadphase.capacity(n)
+
+    def stages(P, R, near, rng, grad=False):
+        """The culled lanes' results (n,); with ``grad`` also each one's gradient with respect to its ``Rr``
+        (3 x 3 nested lists of (n,) arrays) and ``cr`` (3 arrays), so that the tangent is linear in the
+        poses' tangents outside the loops (and reverse mode can transpose it)."""
+        zero = jnp.zeros((n,), jnp.float32)
+        gR = [[zero] * 3 for _ in range(3)] if grad else None
+        gc = [zero] * 3 if grad else None
+
+        def put(arr, lanes, val):
+            return arr.at[lanes].set(val.astype(arr.dtype), mode="drop", unique_indices=True)
+
+        def put_grads(gR, gc, lanes, dR, dc):
+            gR = [[put(gR[i][j], lanes, dR[i][j]) for j in range(3)] for i in range(3)]
+            return gR, [put(gc[i], lanes, dc[i]) for i in range(3)]
+
+        # 2. capsules and boxes on the spheres' survivors; the lanes they keep go on a list
+        def bound(lanes, c):
+            out, gR, gc, todo, count = c
+            (Rr, cr), pair = _pose_of_lanes(g, P, R, lanes, per_pair)
+            cp = {k: jnp.asarray(v)[pair] for k, v in cap.items()}
+            ident = lambda x: x  # noqa: E731
+            fine, back = jax.vjp(lambda Rr, cr: _capsule_bound(cp, Rr, cr, ident), Rr, cr)
+            if grad:
+                gR, gc = put_grads(gR, gc, lanes, *back(jnp.ones_like(fine)))
+            out = put(out, lanes, fine)
+            keep = (fine - rad_of[pair] < rng) & (lanes < n)
+            todo, count = broadphase.append(todo, count, lanes, keep, n)
+            return out, gR, gc, todo, count
+
+        todo = jnp.full((n + k1,), n, jnp.int32)
+        out, gR, gc, todo, count = broadphase.for_lanes(near.reshape(-1), k1, bound, (zero, gR, gc, todo, jnp.int32(0)))
+
+        # 3. GJK on the list
+        def exact(lanes, c):
+            out, gR, gc = c
+            (Rr, cr), pair = _pose_of_lanes(g, P, R, lanes, per_pair)
+            lane = (jax.tree.map(lambda c: jnp.asarray(c)[pair], consts),)
+            (dist, _, v, bl), _ = _gjk_two_stage([g], [Rr], [cr], lane)
+            out = put(out, lanes, dist)
+            if grad:  # the gradient of :func:`_distance_jvp`'s tangent
+                vv = _dot(v, v)
+                inv = jnp.where(vv > 1e-30, 1.0 / jnp.sqrt(jnp.where(vv > 1e-30, vv, 1.0)), 0.0)
+                dc = tuple(-v[i] * inv for i in range(3))
+                gR, gc = put_grads(gR, gc, lanes, [[dc[i] * bl[j] for j in range(3)] for i in range(3)], dc)
+            return out, gR, gc
+
+        return broadphase.for_lanes(todo, k2, exact, (out, gR, gc), count)
+
+    def poses(P, R):  # every lane's Rr and cr (the tangents' path only)
+        (Rr, cr), _ = _pose_of_lanes(g, P, R, jnp.arange(n, dtype=jnp.int32), per_pair)
+        return Rr, cr
+
+    @jax.custom_jvp
+    def culled(P, R, near, rng):
+        return stages(P, R, near, rng)[0]
+
+    @culled.defjvp
+    def _culled_jvp(primals, tangents):
+        P, R, near, rng = primals
+        out, gR, gc = stages(P, R, near, rng, grad=True)
+        _, (dRr, dcr) = jax.jvp(poses, (P, R), (tangents[0], tangents[1]))
+        dout = sum(gR[i][j] * dRr[i][j] for i in range(3) for j in range(3)) + sum(gc[i] * dcr[i] for i in range(3))
+        return out, jnp.where(near.reshape(-1), dout, 0.0)
+
+    d = culled(P, R, near, rng).reshape((npairs,) + batch)
+    return jnp.where(near, d, spheres) - radii
+
+
 def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int, contact_range=None) -> list:
     """Signed distances of GJK kinds: shape A against shape B, in A's frame.
 
@@ -791,6 +974,8 @@ def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int, contact_range=
     Returns:
       One (n_kind, *batch) array per group.
     """
+    if contact_range is not None and broadphase.SPHERES:
+        return [_gjk_culled(g, pos, axes, take, cst, nb, contact_range) for g in groups]
     Rrs, crs = _relative_poses(groups, pos, axes, take)
     radii = [cst(g["rad_a"] + g["rad_b"]) for g in groups]
     if contact_range is not None:
@@ -818,7 +1003,18 @@ def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int, contact_range=
     return [dist[int(offsets[k]) : int(offsets[k + 1])] - radii[k] for k in range(len(groups))]
 
 
-def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb: int = 0, contact_range=None):
+def culled_kinds(table: PairTable, policy: str) -> list[str]:
+    """The GJK kinds of ``table`` that the broad-phase ``policy`` culls (:func:`ngik_jax.broadphase.culls`)."""
+    return [
+        k
+        for k, g in table.kinds.items()
+        if k.startswith("gjk_") and broadphase.culls(policy, g["shape_a"], g["shape_b"])
+    ]
+
+
+def distances(
+    table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb: int = 0, contact_range=None, cull: str = "all"
+):
     """Signed distances of the declared pairs, from geom poses in any layout.
 
     The arithmetic of :func:`pair_distances`, written once for both layouts:
@@ -841,6 +1037,8 @@ def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb:
         GJK kinds' narrow phase only on pairs whose bounding capsules come
         closer than it, and reports a lower bound of at least the range for
         the others. The closed-form kinds are always exact.
+      cull: the broad phase's policy (:data:`ngik_jax.broadphase.POLICIES`):
+        which GJK kinds the contact range culls; the others are exact.
 
     Returns:
       (npair, *batch) signed distances (m), in declared order.
@@ -857,12 +1055,19 @@ def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb:
         c = tuple(take(c, ids) for c in pos)
         return tuple(c[i] - z[i] for i in range(3)), tuple(2.0 * z[i] for i in range(3))
 
-    # GJK kinds: one loop per iteration count (the polytope pairs need fewer)
+    # GJK kinds: one loop per iteration count (the polytope pairs need fewer), the culled ones apart
     gjk_out = {}
+    culled = set(culled_kinds(table, cull)) if contact_range is not None else set()
     for iters in sorted({g["iters"] for k, g in table.kinds.items() if k.startswith("gjk_")}):
-        names = [k for k, g in table.kinds.items() if k.startswith("gjk_") and g["iters"] == iters]
-        groups = [table.kinds[k] for k in names]
-        gjk_out.update(zip(names, _gjk_kinds(groups, pos, axes, take, cst, nb, contact_range)))
+        for cut in (False, True):
+            names = [
+                k
+                for k, g in table.kinds.items()
+                if k.startswith("gjk_") and g["iters"] == iters and (k in culled) == cut
+            ]
+            if names:
+                groups = [table.kinds[k] for k in names]
+                gjk_out.update(zip(names, _gjk_kinds(groups, pos, axes, take, cst, nb, contact_range if cut else None)))
     parts = []
     for kind, g in table.kinds.items():
         if kind in _KINDS:
@@ -896,7 +1101,7 @@ def distances(table: PairTable, pos, zax, axes, take, max_dist: float = 1.0, nb:
     return out if table.perm is None else out[table.perm]
 
 
-def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0, contact_range=None):
+def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0, contact_range=None, cull: str = "all"):
     """Signed distances of the declared pairs for one posture.
 
     Args:
@@ -904,7 +1109,7 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0, 
       geom_pos: (ngeom, 3) geom positions (m).
       geom_rot: (ngeom, 3, 3) geom rotation matrices (columns: the geom's axes).
       max_dist: distances are clipped above at this value (m).
-      contact_range: see :func:`distances`.
+      contact_range, cull: see :func:`distances`.
 
     Returns:
       (npair,) signed distances (m, negative: penetration), in declared order.
@@ -929,4 +1134,6 @@ def pair_distances(table: PairTable, geom_pos, geom_rot, max_dist: float = 1.0, 
 
     pos = tuple(geom_pos[:, i] for i in range(3))
     zax = tuple(geom_rot[:, i, 2] for i in range(3))
-    return distances(table, pos, zax, lambda i, j: geom_rot[:, i, j], take, max_dist, 0, contact_range).astype(dtype)
+    return distances(table, pos, zax, lambda i, j: geom_rot[:, i, j], take, max_dist, 0, contact_range, cull).astype(
+        dtype
+    )

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ngik_jax import treefk
+from ngik_jax import broadphase, treefk
 from ngik_jax._mjx import mjx as _load_mjx
 from ngik_jax.checks import (
     check_bool,
@@ -33,7 +33,7 @@ from ngik_jax.checks import (
     check_world,
     is_traced,
 )
-from ngik_jax.contacts import build_pair_table, distances, pair_distances
+from ngik_jax.contacts import build_pair_table, culled_kinds, distances, pair_distances
 from ngik_jax.errors import ShapeError
 from ngik_jax.robot import coupled_qpos
 from ngik_jax.world import World, default_world
@@ -156,10 +156,11 @@ def forward(
     q, world = _check_call(robot, q, world, contacts, batch=False)
     npair = robot.npair
     want = contacts and npair > 0
-    if contact_range is not None and not robot.broad_phase:
-        contact_range = None
-    rng = () if contact_range is None else (jnp.asarray(contact_range, jnp.float32),)
     st = _state(robot, contacts=want)
+    cull = broadphase.policy(robot.broad_phase)
+    if contact_range is not None and (st["table"] is None or not culled_kinds(st["table"], cull)):
+        contact_range = None  # nothing to cull (no GJK kinds, or the policy culls none): no range to pass
+    rng = () if contact_range is None else (jnp.asarray(contact_range, jnp.float32),)
     q = jnp.asarray(q, jnp.float32)
     qpos = coupled_qpos(robot.coupling, q, st["A"], st["b"], xp=jnp)
     d = None
@@ -173,7 +174,14 @@ def forward(
             def extra(gpos, grot, take, nb, *r):  # contacts in the tree pass's own (batch-last) layout
                 zax = [grot[i][2] for i in range(3)]
                 return distances(
-                    table, gpos, zax, lambda i, j: grot[i][j], take, nb=nb, contact_range=r[0] if r else None
+                    table,
+                    gpos,
+                    zax,
+                    lambda i, j: grot[i][j],
+                    take,
+                    nb=nb,
+                    contact_range=r[0] if r else None,
+                    cull=cull,
                 )
 
         outs = treefk.kinematics(
@@ -205,7 +213,7 @@ def forward(
         if not want:
             dist = jnp.zeros((npair,), jnp.float32)
         elif st["table"] is not None:
-            dist = pair_distances(st["table"], geom_pos, geom_mat, contact_range=rng[0] if rng else None)
+            dist = pair_distances(st["table"], geom_pos, geom_mat, contact_range=rng[0] if rng else None, cull=cull)
         else:
             dist = _mjx_pair_distances(st, robot, qpos, world, d)
     return Poses(

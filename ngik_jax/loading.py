@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from ngik_jax import contacts as _contacts
-from ngik_jax.checks import check_array, check_bool
+from ngik_jax.checks import check_array, check_bool, check_choice
 from ngik_jax.errors import (
     HomeCollisionWarning,
     InvalidParameterError,
@@ -52,6 +52,15 @@ _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLI
 _BALL, _FREE = int(mujoco.mjtJoint.mjJNT_BALL), int(mujoco.mjtJoint.mjJNT_FREE)
 FREE_POSITION_RANGE = 1.0
 """Default limits (m) of a floating base's position motors: +-1 m from the held position."""
+
+
+def _check_broad_phase(value: Any) -> bool | str:
+    """``load_robot``'s ``broad_phase``: True, False or a policy of :data:`ngik_jax.broadphase.POLICIES`."""
+    from ngik_jax import broadphase
+
+    if isinstance(value, str):
+        return check_choice(value, "broad_phase", broadphase.POLICIES)
+    return check_bool(value, "broad_phase")
 
 
 def _compile(source: Any) -> tuple[mujoco.MjModel, str]:
@@ -446,7 +455,7 @@ def load_robot(
     name: str | None = None,
     contacts: str = "auto",
     kinematics: str = "auto",
-    broad_phase: bool = True,
+    broad_phase: bool | str = True,
 ) -> Robot:
     """Load a robot from an MJCF/URDF file, an XML string or a ``mujoco.MjModel``.
 
@@ -496,7 +505,10 @@ def load_robot(
         ball and free joints), ``"mjx"`` or ``"auto"`` (tree).
       broad_phase: cull far pairs before the exact distances (default True,
         see :attr:`Robot.broad_phase`); False for the exact narrow phase on
-        every pair, e.g. to measure what the broad phase saves.
+        every pair, e.g. to measure what the broad phase saves; or a policy
+        of :data:`ngik_jax.broadphase.POLICIES` (``"all"``, ``"meshes"``,
+        ``"none"``) instead of the platform's default
+        (:data:`ngik_jax.broadphase.PLATFORM_DEFAULT`).
 
     The contact pairs are MuJoCo's (``<pair>`` elements, then the
     contype/conaffinity-filtered geom pairs without parent-child pairs and
@@ -680,7 +692,7 @@ def load_robot(
         _frame_index=index,
         dropped_pairs=dropped,
         notes=tuple(notes),
-        broad_phase=check_bool(broad_phase, "broad_phase"),
+        broad_phase=_check_broad_phase(broad_phase),
         home_source=home_source,
     )
     object.__setattr__(robot, "home_contacts", tuple(touching_pairs(robot, pairs)))

@@ -165,7 +165,10 @@ class Robot:
       broad_phase: a cost computes the exact distances of the GJK pair kinds
         only for pairs whose bounding capsules come within the largest
         distance its terms read (:mod:`ngik_jax.broadphase`); False: every
-        pair exactly, always.
+        pair exactly, always; a policy string (``"all"``, ``"meshes"``,
+        ``"none"``, :data:`ngik_jax.broadphase.POLICIES`): which GJK kinds
+        it culls, instead of the platform's default for True
+        (:data:`ngik_jax.broadphase.PLATFORM_DEFAULT`).
       home_source: where :attr:`home` comes from: ``"given"`` (``home=``),
         ``"keyframe 'home'"``, ``"keyframe #0, the model's only keyframe"``,
         ``"the zero posture, clipped to the motor limits"``...
@@ -201,7 +204,7 @@ class Robot:
     _mjx: Any = field(default=None, repr=False)
     dropped_pairs: ContactPairs | None = field(default=None, repr=False)
     notes: tuple[str, ...] = ()
-    broad_phase: bool = True
+    broad_phase: bool | str = True
     home_source: str = "given"
     home_contacts: tuple[str, ...] = ()
 

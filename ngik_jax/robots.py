@@ -26,7 +26,7 @@ TWO_LINK_ARM = "toy/two_link_arm.xml"
 """The two-link arm's MJCF file, relative to the models folder (``robots.models.path`` gives its path)."""
 
 
-def icub(scene: str = "table", *, contacts: str = "auto", broad_phase: bool = True) -> Robot:
+def icub(scene: str = "table", *, contacts: str = "auto", broad_phase: bool | str = True) -> Robot:
     """The 41-DOF iCub upper body with its motor coupling, limits and home posture.
 
     Args:

@@ -26,7 +26,8 @@ def _capsule_distance(points, c, ax, half, r):
 
 
 def test_bounding_capsules_enclose_every_shape():
-    """Each shape's support points along 2000 directions lie inside its bounding capsule (and it is not loose)."""
+    """Each shape's support points along 2000 directions lie inside its bounding sphere and capsule (the capsule
+    not loose)."""
     m = mujoco.MjModel.from_xml_string(CONVEX_XML)
     rng = np.random.default_rng(3)
     u = rng.normal(size=(2000, 3))
@@ -46,11 +47,13 @@ def test_bounding_capsules_enclose_every_shape():
         p = {"size": size, "h": size[:, 1], "r": size[:, 0]}
         if shape == "mesh":
             p = {"verts": tuple(hull[None, :, i] for i in range(3))}
+        sc, sr = broadphase.bounding_sphere(shape, p, 0, hull)  # the first, coarsest bound
         c, ax, half, r = broadphase.bounding_capsule(shape, p, 0, hull)
         s = convex.support(
             shape, p, tuple(jnp.asarray(u[None, :, i], jnp.float32) for i in range(3)), lambda x: x[:, None], 1
         )
         pts = np.stack([np.asarray(x)[0] for x in s], 1)
+        assert np.linalg.norm(pts - sc, axis=1).max() <= sr, shape
         out = _capsule_distance(pts, c, ax, half, r)
         assert out.max() <= 0.0, (shape, out.max())
         # tight: some support point is within 2 mm of the capsule's surface (a box's corners, a cylinder's rim)
@@ -94,7 +97,8 @@ def test_an_overflowing_buffer_is_computed_exactly(convex_pairs, monkeypatch):
     """With buffers far smaller than the survivors, the chunk loops compute every one of them."""
     table, exact, _, pos, rot = convex_pairs
     monkeypatch.setattr(broadphase, "CAPACITY", 1e-3)
-    monkeypatch.setattr(contacts, "GJK_SECOND_CAPACITY", 1e-3)  # and the second GJK stage's buffer
+    monkeypatch.setattr(broadphase, "SPHERE_CAPACITY", 1e-3)  # the capsule-and-box stage's buffer
+    monkeypatch.setattr(contacts, "GJK_STAGES", ((4, 1.0), (4, 1e-3), (8, 1e-3)))  # and the later GJK stages'
     # one posture at a time (the buffer of a posture's pairs), and the whole batch batch-last
     one = jax.jit(jax.vmap(lambda p, r: pair_distances(table, p, r, contact_range=0.5)))
     ref = np.asarray(exact(pos, rot))
@@ -150,3 +154,30 @@ def test_a_mesh_arm_solves_the_same_with_and_without_the_broad_phase(jaco):
     assert 0.02 < float(np.mean(values[False].feasible)) < 0.98  # both kinds of posture
     np.testing.assert_array_equal(values[True].feasible, values[False].feasible)
     np.testing.assert_allclose(values[True].total, values[False].total, rtol=1e-6, atol=1e-6)
+
+
+def test_the_policy_culls_only_its_kinds(convex_pairs):
+    """``"meshes"`` culls the kinds with a mesh side (the others exact), ``"none"`` none; True is a policy."""
+    table, exact, _, pos, rot = convex_pairs
+    ref = np.asarray(exact(pos, rot))
+    reach = 0.02
+    got = {
+        c: np.asarray(
+            jax.jit(jax.vmap(lambda p, r: pair_distances(table, p, r, contact_range=reach, cull=c)))(pos, rot)
+        )
+        for c in ("meshes", "none")
+    }
+    mesh = np.zeros(ref.shape[1], bool)
+    for k, g in table.kinds.items():
+        if k.startswith("gjk_"):
+            mesh[g["idx"]] = "mesh" in (g["shape_a"], g["shape_b"])
+    assert mesh.any() and (~mesh).any()
+    near = ref < reach
+    for c, d in got.items():
+        np.testing.assert_allclose(d[near], ref[near], rtol=GJK_TOL, atol=1e-6)
+        exact_cols = ~mesh if c == "meshes" else np.ones_like(mesh)
+        np.testing.assert_allclose(d[:, exact_cols], ref[:, exact_cols], rtol=GJK_TOL, atol=1e-6)
+    assert np.any(got["meshes"][:, mesh] < ref[:, mesh] - 1e-3)  # culled: bounds below the far distances
+    assert broadphase.policy(True, "cpu") in broadphase.POLICIES and broadphase.policy(False) == "none"
+    with pytest.raises(ValueError):
+        broadphase.policy("some")
