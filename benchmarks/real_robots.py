@@ -8,8 +8,10 @@ For each model, in one run on the machine at hand:
   device): kinematics, every contact pair, and home posture + collision (hard,
   weight 10) + position (+ orientation where the end effector has a natural
   one), ``jit(vmap(cost.evaluate))`` as in ``any_robot.py``; when
-  ``nj.load_robot`` takes ``broad_phase``, the robot is loaded both ways and
-  the two costs are timed interleaved, with their ratio;
+  ``nj.load_robot`` takes ``broad_phase``, the robot is loaded both ways (or
+  in each of ``--broad-phase``'s variants: ``on``, ``off``, or a policy
+  ``all``/``meshes``/``none``) and the costs are timed interleaved, with the
+  on/off ratio;
 * C MuJoCo in the same run, postures/s: ``mj_forward``, and ``mj_kinematics``
   + ``mj_collision`` (MuJoCo's own pipeline, broad phase included, contacts
   within margin only), in a Python loop over precomputed ``qpos`` rows, on one
@@ -47,6 +49,7 @@ Usage::
 
     python benchmarks/real_robots.py
     python benchmarks/real_robots.py --models aloha,jaco --batches 300 --repeats 1 --skip-map --skip-solve
+    python benchmarks/real_robots.py --models aloha,jaco,icub --broad-phase all,meshes,off --skip-map --skip-solve
 """
 
 from __future__ import annotations
@@ -383,17 +386,18 @@ def bench_c_mujoco(robot, seconds: float, workers: int, seed: int = 0) -> dict:
 
 
 # ------------------------------------------------------------- the library
-def bench_cost(model: Model, robot, batches, repeats: int) -> dict:
-    """Full-cost postures/s; with ``broad_phase`` in ``load_robot``, both ways interleaved."""
+BROAD_PHASE = {"on": True, "off": False, "all": "all", "meshes": "meshes", "none": "none"}
+"""``--broad-phase`` variants: ``load_robot``'s ``broad_phase`` (on: True, the platform's default policy)."""
+
+
+def bench_cost(model: Model, robot, batches, repeats: int, which=("on", "off")) -> dict:
+    """Full-cost postures/s; with ``broad_phase`` in ``load_robot``, each variant of ``which`` interleaved."""
     from throughput import time_compiled
 
     variants = {"library": robot}
     if broad_phase_supported():
         try:
-            variants = {
-                "broad phase on": model.load(broad_phase=True),
-                "broad phase off": model.load(broad_phase=False),
-            }
+            variants = {f"broad phase {v}": model.load(broad_phase=BROAD_PHASE[v]) for v in which}
         except TypeError as exc:  # a loader that does not pass broad_phase on (nj.robots.icub, say)
             print(f"  broad phase not compared: {exc}", flush=True)
     fns = {name: (cost_function(r, cost_for(r, model)), r) for name, r in variants.items()}
@@ -403,7 +407,7 @@ def bench_cost(model: Model, robot, batches, repeats: int) -> dict:
         rows = time_compiled(comp, b, repeats)
         out[str(b)] = rows
         line = ", ".join(f"{k} {v['rate']:.4g}/s (compile {v['compile_s']:.1f} s)" for k, v in rows.items())
-        if len(rows) == 2:
+        if "broad phase on" in rows and "broad phase off" in rows:
             line += f", on/off {rows['broad phase on']['rate'] / rows['broad phase off']['rate']:.3f}"
         print(f"  full cost, batch {b}: {line}", flush=True)
     return out
@@ -591,11 +595,14 @@ def markdown(name: str, r: dict) -> str:
     lines.append(f"| contact pairs | {r['npair']}: {_pairs_text(r['pairs']['types'])} ({r['dropped']} dropped) | |")
     cost = r.get("cost", {})
     # the C ratios are the library's default path's: broad phase on where there is a switch
-    best = {b: rows.get("broad phase on", rows.get("library"))["rate"] for b, rows in cost.items()}
+    first = lambda rows: rows.get("broad phase on", rows.get("library", next(iter(rows.values()))))  # noqa: E731
+    best = {b: first(rows)["rate"] for b, rows in cost.items()}
+    kc = (r.get("c_mujoco") or {}).get("mj_kinematics+mj_collision", {}).get("1 thread")
     for b, rows in cost.items():
         for k, v in rows.items():
-            lines.append(f"| library full cost, batch {b}, {k} (postures/s) | {v['rate']:.3g} | |")
-        if len(rows) == 2:
+            to_c = f"{v['rate'] / kc:.3g} x C kin + collision (1 thread)" if kc else ""
+            lines.append(f"| library full cost, batch {b}, {k} (postures/s) | {v['rate']:.3g} | {to_c} |")
+        if "broad phase on" in rows and "broad phase off" in rows:
             ratio = rows["broad phase on"]["rate"] / rows["broad phase off"]["rate"]
             lines.append(f"| broad phase on / off, batch {b} | {ratio:.3f} | |")
     c = r.get("c_mujoco")
@@ -669,7 +676,7 @@ def bench_model(name: str, args) -> dict:
         orientation=model.orientation is not None,
     )
     print("  " + res["summary"].replace("\n", "\n  "), flush=True)
-    res["cost"] = bench_cost(model, robot, args.batches, args.repeats)
+    res["cost"] = bench_cost(model, robot, args.batches, args.repeats, args.broad_phase)
     if not args.skip_c:
         res["c_mujoco"] = bench_c_mujoco(robot, args.c_seconds, args.workers)
     if not args.skip_distances:
@@ -687,6 +694,12 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--models", default=",".join(MODELS), help=f"comma list of {', '.join(MODELS)}")
     parser.add_argument("--batches", default="300,3000", help="batch sizes of the full-cost timing")
+    parser.add_argument(
+        "--broad-phase",
+        default="on,off",
+        help=f"load_robot broad_phase variants timed interleaved, a comma list of {', '.join(BROAD_PHASE)} "
+        "(on: the platform's default policy)",
+    )
     parser.add_argument("--repeats", type=int, default=10, help="timed calls per full-cost figure (median)")
     parser.add_argument("--c-seconds", type=float, default=2.0, help="about how long each C MuJoCo figure runs")
     parser.add_argument("--workers", type=int, default=os.cpu_count(), help="threads/processes for C MuJoCo")
@@ -702,6 +715,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     args = parser.parse_args(argv)
     args.batches = [int(b) for b in args.batches.split(",")]
+    args.broad_phase = [v.strip() for v in args.broad_phase.split(",") if v.strip()]
+    if not args.broad_phase or set(args.broad_phase) - set(BROAD_PHASE):
+        parser.error(f"--broad-phase: a comma list of {', '.join(BROAD_PHASE)}")
     names = [n.strip() for n in args.models.split(",") if n.strip()]
     unknown = [n for n in names if n not in MODELS]
     if unknown:
