@@ -110,7 +110,7 @@ def cmu_cost(robot):
 def jaco_arms():
     """The Jaco arm with its meshes, and with each mesh replaced by a capsule fitted to its hull."""
     import ngik_jax as nj
-    from ngik_jax import convex
+    from ngik_jax.geometry import convex
 
     path = dm_control_path("third_party", "kinova", "jaco_arm.xml")
     mesh_arm = nj.load_robot(path, name="jaco (meshes)")

@@ -44,7 +44,7 @@ import numpy as np
 import scipy.optimize
 from scipy.spatial import cKDTree
 
-from ngik_jax.kinematics import forward
+from ngik_jax.geometry.kinematics import forward
 from ngik_jax.world import default_world
 from roadmap import MAPS, Grower, GrowSettings, Roadmap, map_quality
 

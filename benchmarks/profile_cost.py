@@ -44,7 +44,7 @@ def variants(robot, world) -> dict:
     from throughput import full_cost
 
     import ngik_jax as nj
-    from ngik_jax import kinematics
+    from ngik_jax.geometry import kinematics
 
     cost = full_cost(robot)
     names = list(cost.names)

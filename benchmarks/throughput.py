@@ -172,7 +172,7 @@ def module_forward(robot, treefk_module, contacts_module, tree, table, *, fused:
     """
     import jax.numpy as jnp
 
-    from ngik_jax.kinematics import Poses
+    from ngik_jax.geometry.kinematics import Poses
     from ngik_jax.robot import coupled_qpos
 
     A, b = (np.asarray(x, np.float32) for x in (robot.coupling.A, robot.coupling.b))
@@ -217,7 +217,7 @@ def module_forward(robot, treefk_module, contacts_module, tree, table, *, fused:
 
 def _with_loop(fn, mode: str):
     """``fn`` traced with :mod:`ngik_jax.treefk`'s default loop mode set to ``mode``."""
-    from ngik_jax import treefk
+    from ngik_jax.geometry import treefk
 
     def run(Q):
         old, treefk._LOOP = treefk._LOOP, mode
@@ -242,7 +242,7 @@ def build_functions(robot, world, contacts_module=None, treefk_module=None, raw:
     import jax.numpy as jnp
 
     import ngik_jax as nj
-    from ngik_jax import contacts, treefk
+    from ngik_jax.geometry import contacts, treefk
 
     cost = full_cost(robot)
 
@@ -470,7 +470,7 @@ def main(argv=None) -> dict:
         batches = [300, 3000, 30000] if plat == "cpu" else [300, 3000, 30000, 300000]
     robot = icub(args.scene)
     world = nj.default_world(robot)
-    from ngik_jax.contacts import build_pair_table
+    from ngik_jax.geometry.contacts import build_pair_table
 
     table = build_pair_table(robot.mj_model, robot.pairs.geom1, robot.pairs.geom2) if robot.npair else None
     entries = build_functions(robot, world)

@@ -26,7 +26,7 @@ def check_against_mujoco(robot, fk, Q, world):
       pair distances were compared exactly on each side of contact.
     """
     P = fk(jnp.asarray(Q, jnp.float32), world)
-    from ngik_jax.contacts import pair_kind
+    from ngik_jax.geometry.contacts import pair_kind
 
     m = robot.mj_model
     radius = np.where(

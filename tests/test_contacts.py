@@ -16,7 +16,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import ngik_jax as nj
-from ngik_jax.contacts import build_pair_table, pair_distances
+from ngik_jax.geometry.contacts import build_pair_table, pair_distances
 
 # Free-floating geoms (their poses are written into MjData directly); every
 # kind of pair, with boxes and planes sometimes named first.
@@ -355,7 +355,7 @@ def _prism_xml(n=48, tilt=0.02):
 
 def test_mesh_support_tables_are_exact():
     """The cube-map tables' support equals the largest u . v over all hull vertices, cell borders included."""
-    from ngik_jax import contacts, convex
+    from ngik_jax.geometry import contacts, convex
 
     assert contacts.MESH_CUBE_SIDE > 0
     m = mujoco.MjModel.from_xml_string(_prism_xml())

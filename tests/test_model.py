@@ -651,7 +651,7 @@ def _filter_test_models():
 @pytest.mark.parametrize("path", _filter_test_models(), ids=lambda p: p.name)
 def test_collision_filter_matches_mujoco(path):
     """The library's own pair filter (so loading imports no MJX) gives MJX's pairs, in MJX's order."""
-    from ngik_jax._mjx import mjx
+    from ngik_jax.geometry._mjx import mjx
     from ngik_jax.loading import _filtered_pairs
 
     mjx()  # quietly

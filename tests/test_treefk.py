@@ -11,7 +11,7 @@ import pytest
 from mujoco_oracle import check_against_mujoco
 
 import ngik_jax as nj
-from ngik_jax import kinematics, treefk
+from ngik_jax.geometry import kinematics, treefk
 
 # Bodies with several joints (hinge + slide + hinge), joints off the body
 # origin, a fixed body between jointed ones, a mocap body with a child body,
