@@ -216,7 +216,7 @@ def module_forward(robot, treefk_module, contacts_module, tree, table, *, fused:
 
 
 def _with_loop(fn, mode: str):
-    """``fn`` traced with :mod:`ngik_jax.treefk`'s default loop mode set to ``mode``."""
+    """``fn`` traced with :mod:`ngik_jax.treefk`'s default loop mode set to ``mode`` (as ``NGIK_TREEFK_LOOP`` sets it)."""
     from ngik_jax.geometry import treefk
 
     def run(Q):
@@ -354,8 +354,8 @@ def markdown(result: dict) -> str:
     ]
     for i, batch in enumerate(result["batches"]):
         row = [_fmt(result["jax"][n][i]["rate"]) for n in names]
-        b = result["jax"]["kinematics+contacts"][i]["rate"]
-        ratios = "".join(f" | {b / peer[w]:.2f}" for w in workers)
+        b = result["jax"].get("kinematics+contacts", [None] * (i + 1))[i]  # absent with --treefk-loops
+        ratios = "".join(f" | {b['rate'] / peer[w]:.2f}" if b else " | -" for w in workers)
         lines.append(f"| {batch} | " + " | ".join(row) + ratios + " |")
     lines += [
         "",

@@ -34,8 +34,9 @@ per-posture zero added to their indices so that ``jax.vmap`` batches them
 batch-major (see :func:`ngik_jax.contacts.pair_distances`). Outputs that no
 cost reads are left out by XLA's fusion.
 
-Depths of hinge and slide nodes run as ``lax.scan`` loops (``loop="auto"``,
-see :data:`LOOP_MODES`): the program no longer grows with the tree's depth.
+On the CPU, depths of hinge and slide nodes run as ``lax.scan`` loops
+(``loop="auto"``, see :data:`LOOP_MODES` and :data:`PLATFORM_LOOP`; GPUs keep
+the unrolled code, faster there): the program no longer grows with the tree's depth.
 The iCub's 13 such depths run as two scans (widths 1 to 4, then the hands' 8
 to 10): its solve program went from 5 990 to 4 128 lines of StableHLO, its
 compile on the 2-core CPU from about 9.4 to 6.1 CPU seconds, the Newton
@@ -55,18 +56,39 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["TreeModel", "supported", "build", "kinematics", "LOOP_MODES"]
+__all__ = ["TreeModel", "supported", "build", "kinematics", "LOOP_MODES", "PLATFORM_LOOP", "default_loop"]
 
 LOOP_MODES = ("auto", "scan", "unroll")
 """How :func:`kinematics` walks the depths: ``"unroll"`` writes every depth out
 (the program grows with the tree's depth), ``"scan"`` runs every stretch of
 hinge/slide depths as one ``lax.scan`` (padded to its widest depth), ``"auto"``
 splits a stretch into a few scans where its widths differ much (see
-:func:`_runs`). The default is ``"auto"``, or the environment variable
-``NGIK_TREEFK_LOOP`` read at import (for A/B timings: the loop is one XLA
-``while`` whose body runs once per depth; on a GPU each iteration launches its
-kernels)."""
-_LOOP = os.environ.get("NGIK_TREEFK_LOOP", "auto")
+:func:`_runs`). The default is :data:`PLATFORM_LOOP`'s mode for JAX's default
+backend, or the environment variable ``NGIK_TREEFK_LOOP`` read at import (for
+A/B timings)."""
+
+PLATFORM_LOOP = {"cpu": "auto"}
+"""The default loop mode by JAX platform; ``"unroll"`` where unlisted (GPUs).
+
+Measured in one run each (``benchmarks/throughput.py --treefk-loops
+unroll,auto``), the iCub's full cost: on the 2-core CPU ``"auto"`` gave 1.6 to
+2.5 times the unrolled code's postures/s at batch 300 and 3000 (XLA:CPU runs
+the unrolled depths as many small loops); on one H100 it gave 0.44, 0.49 and
+0.62 times at batch 3e3, 3e4 and 3e5 (2.7e6 / 1.8e7 / 4.2e7 against 6.2e6 /
+3.6e7 / 6.7e7: each scan iteration is a ``while`` step launching its own
+kernels, which the unrolled program fuses across depths), though it compiled
+in about half the time (2.2 to 4.3 s against 5.4 to 9.6 s)."""
+_LOOP = os.environ.get("NGIK_TREEFK_LOOP") or None
+
+
+def default_loop(platform: str | None = None) -> str:
+    """The loop mode :func:`kinematics` uses when given none: ``NGIK_TREEFK_LOOP`` where set, else
+    :data:`PLATFORM_LOOP`'s for ``platform`` (default: JAX's default backend)."""
+    if _LOOP is not None:
+        return _LOOP
+    return PLATFORM_LOOP.get(jax.default_backend() if platform is None else platform, "unroll")
+
+
 _RUN_COST = 24  # node slots one more loop is worth in "auto" (its body is about one depth's program)
 
 _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -791,7 +813,7 @@ def kinematics(
         range): arguments, not closed over, so that they may be traced. Under
         ``jax.vmap`` a batched one has its batch axis last.
       loop: how the depths run, one of :data:`LOOP_MODES` (None: the default,
-        ``"auto"`` unless ``NGIK_TREEFK_LOOP`` says otherwise). The results
+        :func:`default_loop`, by platform). The results
         agree to float32 rounding.
 
     Returns:
@@ -802,7 +824,7 @@ def kinematics(
     args = (jnp.asarray(x, dtype), jnp.asarray(mocap_pos, dtype), jnp.asarray(mocap_quat, dtype))
 
     n_args = len(extra_args)
-    loop = _LOOP if loop is None else loop
+    loop = default_loop() if loop is None else loop
     _runs(tree, loop)  # checks the mode
 
     def plain(x, mp, mq, *ea):
