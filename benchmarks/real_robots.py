@@ -10,8 +10,9 @@ For each model, in one run on the machine at hand:
   one), ``jit(vmap(cost.evaluate))`` as in ``any_robot.py``; when
   ``nj.load_robot`` takes ``broad_phase``, the robot is loaded both ways (or
   in each of ``--broad-phase``'s variants: ``on``, ``off``, or a policy
-  ``all``/``meshes``/``none``) and the costs are timed interleaved, with the
-  on/off ratio;
+  ``all``/``meshes``/``none``) and each variant's cost is timed in a block of
+  its own (interleaving them slowed the culled cost by 2 to 3 times beside
+  the exact one), with the on/off ratio;
 * C MuJoCo in the same run, postures/s: ``mj_forward``, and ``mj_kinematics``
   + ``mj_collision`` (MuJoCo's own pipeline, broad phase included, contacts
   within margin only), in a Python loop over precomputed ``qpos`` rows, on one
@@ -391,7 +392,7 @@ BROAD_PHASE = {"on": True, "off": False, "all": "all", "meshes": "meshes", "none
 
 
 def bench_cost(model: Model, robot, batches, repeats: int, which=("on", "off")) -> dict:
-    """Full-cost postures/s; with ``broad_phase`` in ``load_robot``, each variant of ``which`` interleaved."""
+    """Full-cost postures/s; with ``broad_phase`` in ``load_robot``, each variant of ``which`` in its own block."""
     from throughput import time_compiled
 
     variants = {"library": robot}
@@ -404,7 +405,15 @@ def bench_cost(model: Model, robot, batches, repeats: int, which=("on", "off")) 
     out = {}
     for b in batches:
         comp = {name: compile_for(fn, r, b) for name, (fn, r) in fns.items()}
-        rows = time_compiled(comp, b, repeats)
+        # each variant timed in a block of its own, after one untimed call: interleaved with the exact
+        # path (1/100 of its speed, far more memory), the culled cost measured 20 000 postures/s on the
+        # ALOHA at batch 3000 where alone, in the same process, it ran 52 000 to 61 000 (2-core CPU)
+        rows = {}
+        for name, c in comp.items():
+            import jax
+
+            jax.block_until_ready(c[0](c[1]))
+            rows.update(time_compiled({name: c}, b, repeats))
         out[str(b)] = rows
         line = ", ".join(f"{k} {v['rate']:.4g}/s (compile {v['compile_s']:.1f} s)" for k, v in rows.items())
         if "broad phase on" in rows and "broad phase off" in rows:
@@ -697,7 +706,7 @@ def main(argv=None) -> dict:
     parser.add_argument(
         "--broad-phase",
         default="on,off",
-        help=f"load_robot broad_phase variants timed interleaved, a comma list of {', '.join(BROAD_PHASE)} "
+        help=f"load_robot broad_phase variants each timed in its own block, a comma list of {', '.join(BROAD_PHASE)} "
         "(on: the platform's default policy)",
     )
     parser.add_argument("--repeats", type=int, default=10, help="timed calls per full-cost figure (median)")
