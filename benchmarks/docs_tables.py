@@ -757,9 +757,9 @@ def _scaling_baseline(r):
 # ---------------------------------------------------------------- docs/any_robot.md
 
 _REAL = (
-    ("aloha", "ALOHA (meshes)", "real_robots_cpu_gjk_models.json"),
-    ("jaco", "Jaco (meshes, cylinders)", "real_robots_cpu_gjk_models.json"),
-    ("quadruped", "quadruped (capsules, cylinders)", "real_robots_cpu_gjk_models.json"),
+    ("aloha", "ALOHA (meshes)", "real_robots_cpu.json"),
+    ("jaco", "Jaco (meshes, cylinders)", "real_robots_cpu.json"),
+    ("quadruped", "quadruped (capsules, cylinders)", "real_robots_cpu.json"),
     ("icub", "iCub (capsules, boxes)", "real_robots_cpu.json"),
     ("cmu", "CMU humanoid (capsules, ellipsoids)", "real_robots_cpu.json"),
 )
@@ -799,7 +799,7 @@ def _any_real_robots_gpu(r):
     return "\n".join(lines) + f"\n\nOne {device(d)}; C MuJoCo is `mj_kinematics + mj_collision` on that host's CPU."
 
 
-@table("any-real-robots", "docs/any_robot.md", {"real_robots_cpu_gjk_models.json": REAL, "real_robots_cpu.json": REAL})
+@table("any-real-robots", "docs/any_robot.md", {"real_robots_cpu.json": REAL})
 def _any_real_robots(r):
     lines = [
         head(
