@@ -113,10 +113,12 @@ def few_pairs():
 PAIR_SETS = ["few_pairs", pytest.param("convex_pairs", marks=pytest.mark.slow)]
 
 
+@pytest.mark.parametrize("pairs", PAIR_SETS)
 @pytest.mark.parametrize("reach", [0.0, 0.02, 0.1])
-def test_within_the_range_the_distances_are_exact(convex_pairs, reach):
-    """Every pair type: the same distance where it is under the range, a lower bound at least the range elsewhere."""
-    table, exact, culled, pos, rot = convex_pairs
+def test_within_the_range_the_distances_are_exact(pairs, reach, request):
+    """Every support function (every pair type under -m slow): the same distance where it is under the range,
+    a lower bound at least the range elsewhere."""
+    table, exact, culled, pos, rot = request.getfixturevalue(pairs)
     assert any(k.startswith("gjk_") for k in table.kinds)
     ref = np.asarray(exact(pos, rot))
     got = np.asarray(culled(pos, rot, reach))
@@ -194,9 +196,9 @@ def test_a_mesh_arm_solves_the_same_with_and_without_the_broad_phase(jaco):
     np.testing.assert_allclose(values[True].total, values[False].total, rtol=1e-6, atol=1e-6)
 
 
-def test_the_policy_culls_only_its_kinds(convex_pairs):
+def test_the_policy_culls_only_its_kinds(few_pairs):
     """``"meshes"`` culls the kinds with a mesh side (the others exact), ``"none"`` none; True is a policy."""
-    table, exact, _, pos, rot = convex_pairs
+    table, exact, _, pos, rot = few_pairs
     ref = np.asarray(exact(pos, rot))
     reach = 0.02
     got = {
