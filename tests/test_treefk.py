@@ -309,3 +309,11 @@ def test_rotation_vector_gradient_is_finite_at_zero(rng):
     )
     np.testing.assert_allclose(J, fd, atol=2e-3)
     np.testing.assert_allclose(J[:, :3], np.eye(3), atol=1e-5)  # the position motors move the tip 1:1
+
+
+def test_the_loop_mode_defaults_by_platform(monkeypatch):
+    """Scans on the CPU (smaller programs, faster there), the unrolled depths on GPUs; the variable overrides."""
+    monkeypatch.setattr(treefk, "_LOOP", None)
+    assert treefk.default_loop("cpu") == "auto" and treefk.default_loop("gpu") == "unroll"
+    monkeypatch.setattr(treefk, "_LOOP", "scan")
+    assert treefk.default_loop("cpu") == treefk.default_loop("gpu") == "scan"
