@@ -405,15 +405,7 @@ def bench_cost(model: Model, robot, batches, repeats: int, which=("on", "off")) 
     out = {}
     for b in batches:
         comp = {name: compile_for(fn, r, b) for name, (fn, r) in fns.items()}
-        # each variant timed in a block of its own, after one untimed call: interleaved with the exact
-        # path (1/100 of its speed, far more memory), the culled cost measured 20 000 postures/s on the
-        # ALOHA at batch 3000 where alone, in the same process, it ran 52 000 to 61 000 (2-core CPU)
-        rows = {}
-        for name, c in comp.items():
-            import jax
-
-            jax.block_until_ready(c[0](c[1]))
-            rows.update(time_compiled({name: c}, b, repeats))
+        rows = time_compiled(comp, b, repeats, blocks=True)  # the exact path slows an interleaved culled cost
         out[str(b)] = rows
         line = ", ".join(f"{k} {v['rate']:.4g}/s (compile {v['compile_s']:.1f} s)" for k, v in rows.items())
         if "broad phase on" in rows and "broad phase off" in rows:

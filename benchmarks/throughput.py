@@ -305,23 +305,39 @@ def time_functions(entries: dict, robot, batch: int, repeats: int) -> dict:
     return time_compiled(comp, batch, repeats)
 
 
-def time_compiled(comp: dict, batch: int, repeats: int) -> dict:
+def time_compiled(comp: dict, batch: int, repeats: int, blocks: bool = False) -> dict:
     """Time compiled batch functions interleaved, one call of each per round.
 
     Args:
       comp: name -> ``(compiled, Q, compile_s)`` (see :func:`compile_function`).
+      blocks: instead, time each function in a block of its own, after one
+        untimed call. For functions of very different cost: interleaved with an
+        exact mesh cost (1/100 of its speed, far more memory), the ALOHA's culled
+        cost measured 20 000 postures/s at batch 3000 where alone, in the same
+        process, it ran 52 000 to 61 000 (2-core CPU).
 
     Returns:
       name -> dict of the median and min over ``repeats`` calls.
     """
     import jax
 
+    def call(name):
+        compiled, Q, _ = comp[name]
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(Q))
+        times[name].append(time.perf_counter() - t)
+
     times = {name: [] for name in comp}
-    for _ in range(repeats):
-        for name, (compiled, Q, _) in comp.items():
-            t = time.perf_counter()
-            jax.block_until_ready(compiled(Q))
-            times[name].append(time.perf_counter() - t)
+    if blocks:
+        for name in comp:
+            call(name)
+            times[name].clear()  # the untimed call
+            for _ in range(repeats):
+                call(name)
+    else:
+        for _ in range(repeats):
+            for name in comp:
+                call(name)
     out = {}
     for name, ts in times.items():
         med = float(np.median(ts))
