@@ -8,7 +8,13 @@ reads distances up to its width, and beyond that every term is flat. So the
 distances of the expensive pair kinds (GJK on support functions) are computed
 in two phases, in one mechanism for every geom type:
 
-1. **Bound.** Every geom's core shape is enclosed in a *bounding capsule*
+1. **Bound.** Every geom's core shape is enclosed in a *bounding sphere*
+   (:func:`bounding_sphere`): one distance per (posture, pair) between the
+   spheres' centres, placed in the world once per geom, is the first, cheapest
+   bound (on the ALOHA at a range of 0 some 15 % of the lanes pass it). The
+   lanes it keeps are bounded again, finer, in passes of
+   :data:`SPHERE_CAPACITY` of the lanes (:func:`for_lanes`): the shape is
+   also enclosed in a *bounding capsule*
    (:func:`bounding_capsule`, fitted once on the host: the shape itself for
    points and segments, the exact enclosing capsule of a cylinder or an
    ellipsoid, a fitted one around a box's corners or a mesh's hull) and an
@@ -16,7 +22,7 @@ in two phases, in one mechanism for every geom type:
    distance between two capsules (segment-segment distance less the radii)
    and the largest gap between the two boxes along their six face normals
    are both lower bounds on the shapes' distance; their maximum is the bound
-   of every (posture, pair), at about a hundred flops. Capsules fit long
+   of every lane the spheres keep, at about a hundred flops. Capsules fit long
    links and cylinders, boxes the flat and wide parts (a gripper, a base):
    on the 16-motor ALOHA (meshes), at a range of 0 (penetration only),
    capsules alone kept 7.4 % of the (posture, pair) lanes of 500 random
@@ -57,6 +63,8 @@ __all__ = [
     "capacity",
     "compute_where",
     "culls",
+    "for_lanes",
+    "append",
 ]
 
 CAPACITY = 1 / 256
@@ -109,9 +117,6 @@ def culls(policy: str, shape_a: str, shape_b: str) -> bool:
     """Whether ``policy`` culls a GJK kind of these two shapes."""
     return policy == "all" or (policy == "meshes" and "mesh" in (shape_a, shape_b))
 
-
-SPHERES = True
-"""Cull by bounding spheres first (the three stages of :func:`ngik_jax.contacts._gjk_culled`)."""
 
 _SLACK = 1e-5
 """Bounding radii are grown by this (m) and by the same fraction, so float32 rounding never makes a bound too high."""

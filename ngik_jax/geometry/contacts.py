@@ -771,63 +771,6 @@ def _lane_params(p: dict) -> dict:
     return {n: v for n, v in p.items() if n not in skip}
 
 
-def _gjk_exact_near(groups: list[dict], Rrs, crs, masks):
-    """GJK distances on the lanes of ``masks`` only (zeros elsewhere), through the broad phase's compacted buffer.
-
-    Every array is (n_k, *batch); the lanes are flattened pair-major, so lane
-    ``l`` is pair ``l // prod(batch)``. Differentiated in closed form
-    (:func:`_distance_jvp`).
-    """
-    shapes = [np.shape(cr[0]) for cr in crs]
-    flat = [
-        (
-            [[jnp.broadcast_to(R[i][j], s).reshape(-1) for j in range(3)] for i in range(3)],
-            tuple(jnp.broadcast_to(c[i], s).reshape(-1) for i in range(3)),
-        )
-        for R, c, s in zip(Rrs, crs, shapes)
-    ]
-    per_pair = [int(np.prod(s[1:], dtype=int)) for s in shapes]
-    consts = [(_lane_params(g["pa"]), _lane_params(g["pb"])) for g in groups]
-    f32 = jax.ShapeDtypeStruct((), jnp.float32)
-    one = {"dist": f32, "v": (f32,) * 3, "bl": (f32,) * 3}
-
-    def narrow_of(sel):
-        def narrow(got, cons):
-            (dist, _, v, bl), off = _gjk_two_stage(
-                [groups[k] for k in sel], [g[0] for g in got], [g[1] for g in got], cons
-            )
-            return [
-                {"dist": dist[a:b], "v": tuple(x[a:b] for x in v), "bl": tuple(x[a:b] for x in bl)}
-                for a, b in zip(off[:-1], off[1:])
-            ]
-
-        return narrow
-
-    def run(flat, masks):
-        # one loop per kind, each as long as its own survivors need (a kind whose pairs rarely
-        # come near contact, Jaco's cylinder pairs or the ALOHA's table, runs one short pass)
-        outs = []
-        for k in range(len(groups)):
-            outs += broadphase.compute_where(
-                [masks[k].reshape(-1)], [flat[k]], [consts[k]], [per_pair[k]], narrow_of([k]), [one]
-            )
-        return outs
-
-    @jax.custom_jvp
-    def exact(flat, masks):
-        return [o["dist"] for o in run(flat, masks)]
-
-    @exact.defjvp
-    def _exact_jvp(primals, tangents):
-        flat, masks = primals
-        outs = run(flat, masks)
-        return [o["dist"] for o in outs], [
-            _distance_jvp(o["dist"], o["v"], o["bl"], *t) for o, t in zip(outs, tangents[0])
-        ]
-
-    return [d.reshape(s) for d, s in zip(exact(flat, masks), shapes)]
-
-
 def _pose_of_lanes(g: dict, P, R, lanes, per_pair: int):
     """B's pose in A's frame on the given lanes (lane ``l``: pair ``l // per_pair``), from the kind's geoms'
     poses ``P`` (3 arrays (u, *batch)) and ``R`` (3 x 3 nested lists of them): ``(Rr, cr)`` as in
@@ -966,24 +909,19 @@ def _gjk_kinds(groups: list[dict], pos, axes, take, cst, nb: int, contact_range=
     GJK loop over their concatenated pairs (each kind's support functions on
     its slice): XLA compiles the loop once, not once per kind.
 
-    With a ``contact_range`` (m, a scalar, may be traced) the broad phase
-    (:mod:`ngik_jax.broadphase`) bounds every pair by its bounding capsules
-    and runs GJK only where the bound is under the range; elsewhere the
-    bound is reported (a lower bound, at least the range).
+    With a ``contact_range`` (m, a scalar, may be traced) each kind goes
+    through the broad phase's stages (:func:`_gjk_culled`): bounding spheres,
+    then bounding capsules and boxes, then GJK only where the bound is under
+    the range; elsewhere the bound is reported (a lower bound, at least the
+    range).
 
     Returns:
       One (n_kind, *batch) array per group.
     """
-    if contact_range is not None and broadphase.SPHERES:
+    if contact_range is not None:
         return [_gjk_culled(g, pos, axes, take, cst, nb, contact_range) for g in groups]
     Rrs, crs = _relative_poses(groups, pos, axes, take)
     radii = [cst(g["rad_a"] + g["rad_b"]) for g in groups]
-    if contact_range is not None:
-        bounds = [_capsule_bound(g["cap"], Rr, cr, cst) for g, Rr, cr in zip(groups, Rrs, crs)]
-        # padded rows (copies of a kind's first pair) are never computed
-        masks = [(b - r < contact_range) & cst(g["real"]) for g, b, r in zip(groups, bounds, radii)]
-        exact = _gjk_exact_near(groups, Rrs, crs, masks)
-        return [jnp.where(m, e, b) - r for m, e, b, r in zip(masks, exact, bounds, radii)]
 
     @jax.custom_jvp
     def dist_fn(Rrs, crs):
