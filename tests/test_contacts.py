@@ -353,10 +353,13 @@ def _prism_xml(n=48, tilt=0.02):
 """.replace("<asset>", CONVEX_XML[CONVEX_XML.index("<asset>") : CONVEX_XML.index("</asset>")])
 
 
-def test_mesh_support_tables_are_exact():
-    """The cube-map tables' support equals the largest u . v over all hull vertices, cell borders included."""
+@pytest.mark.parametrize("reduce", ["leading", "trailing"])
+def test_mesh_support_tables_are_exact(reduce, monkeypatch):
+    """The cube-map tables' support equals the largest u . v over all hull vertices, cell borders included
+    (in either way of reducing over a cell's candidates, :data:`ngik_jax.geometry.convex.MESH_REDUCE`)."""
     from ngik_jax.geometry import contacts, convex
 
+    monkeypatch.setattr(convex, "MESH_REDUCE", {jax.default_backend(): reduce})
     assert contacts.MESH_CUBE_SIDE > 0
     m = mujoco.MjModel.from_xml_string(_prism_xml())
     g1, g2 = np.array([0, 2], np.int32), np.array([1, 3], np.int32)

@@ -347,6 +347,24 @@ def test_grow_reports_each_round_to_a_progress_function(grower):
         grower.grow(seed=0, progress="yes")
 
 
+def test_the_checker_traces_with_its_own_loop_mode(toy, world, monkeypatch):
+    """The edge checker's program walks the depths its own way (``CHECKER_LOOP``) whatever the platform's default."""
+    from ngik_jax.geometry import treefk
+
+    from roadmap.planning import checker as checker_module
+
+    seen = []
+    original = treefk.default_loop
+    monkeypatch.setattr(treefk, "PLATFORM_LOOP", {})  # every platform's default: the unrolled depths
+    monkeypatch.setattr(treefk, "_LOOP", None)
+    monkeypatch.setattr(treefk, "default_loop", lambda platform=None: seen.append(original(platform)) or seen[-1])
+    chk = EdgeChecker(toy, max_step=0.02, world=world, point_buckets=(16,))
+    qa, qb = sweep_edges()
+    assert chk.check(qa[1:2], qb[1:2]).tolist() == [True]
+    assert seen and set(seen) == {checker_module.CHECKER_LOOP}
+    assert original() == "unroll"  # outside the checker's trace
+
+
 def test_checker_with_a_hard_cost_term(toy, world):
     ignore_ball = costs.collision(toy, ignore=("ball",))
     chk = EdgeChecker(toy, ignore_ball, check_pairs=False, max_step=0.02, world=world, point_buckets=(256,))

@@ -317,3 +317,17 @@ def test_the_loop_mode_defaults_by_platform(monkeypatch):
     assert treefk.default_loop("cpu") == "auto" and treefk.default_loop("gpu") == "unroll"
     monkeypatch.setattr(treefk, "_LOOP", "scan")
     assert treefk.default_loop("cpu") == treefk.default_loop("gpu") == "scan"
+
+
+def test_a_program_can_choose_its_loop_mode(monkeypatch):
+    """``loop_mode`` sets the mode of what is traced inside it (over the variable and the platform), and only there."""
+    monkeypatch.setattr(treefk, "_LOOP", "unroll")
+    with treefk.loop_mode("scan"):
+        assert treefk.default_loop("gpu") == "scan"
+        with treefk.loop_mode("auto"):
+            assert treefk.default_loop("cpu") == "auto"
+        assert treefk.default_loop("cpu") == "scan"
+    assert treefk.default_loop("cpu") == "unroll"
+    with pytest.raises(ValueError, match="loop must be one of"):
+        with treefk.loop_mode("sideways"):
+            pass

@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = [
+    "MESH_REDUCE",
     "SHAPES",
     "closest_on_triangle",
     "ellipsoid_ellipsoid",
@@ -162,6 +163,18 @@ def _cube_cell(u, n_side: int):
     return (face * n_side + i) * n_side + j
 
 
+MESH_REDUCE = {"cpu": "leading"}
+"""How a mesh's support picks the best of its cell's candidates, by JAX platform: ``"leading"``
+gathers them onto a leading axis and reduces elementwise across the lanes (max, then the first
+within rounding of it), ``"trailing"`` (where unlisted) takes an ``argmax`` over a trailing
+candidate axis. The two give the same support (positive distances within 5 cm of the ALOHA's
+meshes equal to 2e-7 m over 256 random postures). On the 2-core CPU the leading form ran the
+whole full cost 16 % (ALOHA) to 24 % (Jaco) faster: XLA:CPU runs a trailing argmax lane by lane.
+On one H200 the trailing form ran the ALOHA's full cost at batch 3000 at 1.15e6 postures/s,
+the leading one at 0.97e6 and 0.80e6 in two other calls on the same kind of machine (a
+reduction and then a second pass over the candidates, where the GPU fuses one ``argmax``)."""
+
+
 def _mesh_support_cells(p: dict, u, nb: int):
     """A mesh's support point from its cube-map table (see :func:`support_cells`).
 
@@ -177,8 +190,15 @@ def _mesh_support_cells(p: dict, u, nb: int):
     cell = _cube_cell(u, n_side)
     base = p["base"].reshape(p["base"].shape + (1,) * nb)
     start = base + cell * width
-    ar = jnp.arange(width, dtype=jnp.int32).reshape((width,) + (1,) * start.ndim)
     table = [jnp.asarray(c) for c in p["table"]]
+    if MESH_REDUCE.get(jax.default_backend(), "trailing") == "trailing":
+        idx = start[:, None] + jnp.arange(width, dtype=jnp.int32).reshape((1, width) + (1,) * nb)
+        vs = [c.at[idx].get(mode="promise_in_bounds") for c in table]  # (n, C, *batch)
+        dots = vs[0] * u[0][:, None] + vs[1] * u[1][:, None] + vs[2] * u[2][:, None]
+        k = jnp.argmax(dots, axis=1).astype(jnp.int32)[:, None]
+        best = jnp.take_along_axis(idx, k, axis=1)[:, 0]
+        return tuple(c.at[best].get(mode="promise_in_bounds") for c in table)
+    ar = jnp.arange(width, dtype=jnp.int32).reshape((width,) + (1,) * start.ndim)
     vs = [c.at[start[None] + ar].get(mode="promise_in_bounds") for c in table]  # (C, n, *batch)
     dots = vs[0] * u[0][None] + vs[1] * u[1][None] + vs[2] * u[2][None]
     top = jnp.max(dots, axis=0)

@@ -48,6 +48,8 @@ on that CPU (the angles' cos and sin are computed before the loop, once).
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import os
 from typing import NamedTuple
 
@@ -56,7 +58,16 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-__all__ = ["TreeModel", "supported", "build", "kinematics", "LOOP_MODES", "PLATFORM_LOOP", "default_loop"]
+__all__ = [
+    "TreeModel",
+    "supported",
+    "build",
+    "kinematics",
+    "LOOP_MODES",
+    "PLATFORM_LOOP",
+    "default_loop",
+    "loop_mode",
+]
 
 LOOP_MODES = ("auto", "scan", "unroll")
 """How :func:`kinematics` walks the depths: ``"unroll"`` writes every depth out
@@ -81,9 +92,34 @@ in about half the time (2.2 to 4.3 s against 5.4 to 9.6 s)."""
 _LOOP = os.environ.get("NGIK_TREEFK_LOOP") or None
 
 
+_PROGRAM_LOOP: contextvars.ContextVar[str | None] = contextvars.ContextVar("ngik_treefk_loop", default=None)
+
+
+@contextlib.contextmanager
+def loop_mode(mode: str):
+    """Trace the kinematics inside this block with loop ``mode`` (one of :data:`LOOP_MODES`).
+
+    For a program that knows its own trade-off better than the platform's
+    default: it wraps its traced function's body, so every trace of that
+    function (one per shape) uses the mode, and other programs keep theirs.
+    It takes precedence over ``NGIK_TREEFK_LOOP`` and :data:`PLATFORM_LOOP`
+    (an explicit ``loop=`` argument to :func:`kinematics` still wins).
+    """
+    if mode not in LOOP_MODES:
+        raise ValueError(f"loop must be one of {LOOP_MODES}, got {mode!r}")
+    token = _PROGRAM_LOOP.set(mode)
+    try:
+        yield
+    finally:
+        _PROGRAM_LOOP.reset(token)
+
+
 def default_loop(platform: str | None = None) -> str:
-    """The loop mode :func:`kinematics` uses when given none: ``NGIK_TREEFK_LOOP`` where set, else
-    :data:`PLATFORM_LOOP`'s for ``platform`` (default: JAX's default backend)."""
+    """The loop mode :func:`kinematics` uses when given none: the enclosing :func:`loop_mode`'s,
+    else ``NGIK_TREEFK_LOOP`` where set, else :data:`PLATFORM_LOOP`'s for ``platform`` (default:
+    JAX's default backend)."""
+    if _PROGRAM_LOOP.get() is not None:
+        return _PROGRAM_LOOP.get()
     if _LOOP is not None:
         return _LOOP
     return PLATFORM_LOOP.get(jax.default_backend() if platform is None else platform, "unroll")

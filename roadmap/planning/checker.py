@@ -38,13 +38,14 @@ import numpy as np
 from ngik_jax import checks
 from ngik_jax.costs import Cost, Term
 from ngik_jax.errors import InvalidParameterError, ShapeError, UnknownNameError
+from ngik_jax.geometry import treefk
 from ngik_jax.geometry.kinematics import forward
 from ngik_jax.sharding import BatchPlacement
 from ngik_jax.world import World, default_world
 
 from .world_keys import world_key_from_arrays
 
-__all__ = ["MAX_CHECK_POINTS", "EdgeChecker", "map_checker", "segment_points", "world_key"]
+__all__ = ["CHECKER_LOOP", "MAX_CHECK_POINTS", "EdgeChecker", "map_checker", "segment_points", "world_key"]
 
 
 def world_key(world: World) -> bytes:
@@ -60,6 +61,18 @@ def world_key(world: World) -> bytes:
         raise InvalidParameterError(f"world must be a ngik_jax.World, got {type(world).__name__}")
     return world_key_from_arrays(np.asarray(world.mocap_pos, np.float32), np.asarray(world.mocap_quat, np.float32))
 
+
+CHECKER_LOOP = "auto"
+"""How the checker's program walks the tree's depths, on every platform
+(:func:`ngik_jax.geometry.treefk.loop_mode`): the scans of ``"auto"``. A check
+is a few thousand points, so compiling is most of a first query: on one H200
+(``benchmarks/latency.py --first plan``, fresh process, empty cache) the first
+A* query with edge checks took 4.6 s with the scans against 6.7 s with the
+unrolled depths that GPUs use elsewhere, and a warm query 0.006 s against
+0.003 s. (Measured by running the whole library under ``NGIK_TREEFK_LOOP=auto``:
+the Newton polish's first solve and a map's first round compiled no faster
+that way, 32.3 s against 33.7 s and 18.6 s against 17.6 s, and ran 3.2 and 1.7
+times slower warm, so they keep the platform's default.)"""
 
 MAX_CHECK_POINTS = 10**9
 """Default most sample points one :meth:`EdgeChecker.check` call evaluates
@@ -215,7 +228,8 @@ class EdgeChecker:
         self.n_traces += 1  # runs while tracing only: counts compiles
         a, b = qa[edge], qb[edge]
         q = a + alpha[:, None] * (b - a)
-        ok = jax.vmap(lambda x: self._point_ok(x, world, params))(q) | ~real
+        with treefk.loop_mode(CHECKER_LOOP):
+            ok = jax.vmap(lambda x: self._point_ok(x, world, params))(q) | ~real
         bad = jax.ops.segment_sum((~ok).astype(jnp.int32), edge, num_segments=qa.shape[0])
         return bad == 0
 
