@@ -350,7 +350,6 @@ def test_grow_reports_each_round_to_a_progress_function(grower):
 def test_the_checker_traces_with_its_own_loop_mode(toy, world, monkeypatch):
     """The edge checker's program walks the depths its own way (``CHECKER_LOOP``) whatever the platform's default."""
     from ngik_jax.geometry import treefk
-
     from roadmap.planning import checker as checker_module
 
     seen = []
