@@ -688,10 +688,10 @@ def _perf_first_calls(r):
         "\n".join(lines)
         + f"\n\nOne {dev}, `python benchmarks/latency.py --parts first` (each row two fresh processes, the second"
         f" reading the cache the first wrote); the solve program: {thou(s['hlo_ops'])} lines of StableHLO,"
-        f" {s['compiled_kernels']} compiled kernels. An earlier run on another {dev} host compiled the same"
-        f" {thou(e['hlo_ops'])}-line program in {e['compile_s']:.1f} s (this one {s['compile_s']:.1f} s: the hosts' CPUs"
-        f" differ) and loaded the iCub in {e['load_robot_s']:.1f} s, before loading stopped importing MJX"
-        f" (now {s['load_robot_s']:.1f} s)."
+        f" {s['compiled_kernels']} compiled kernels. An earlier run on one"
+        f" {device(r['latency_gpu_first_de8f3eb.json'])} compiled a {thou(e['hlo_ops'])}-line solve program in"
+        f" {e['compile_s']:.1f} s (this one {s['compile_s']:.1f} s) and loaded the iCub in {e['load_robot_s']:.1f} s,"
+        f" before loading stopped importing MJX (now {s['load_robot_s']:.1f} s)."
     )
 
 
@@ -979,6 +979,10 @@ def neutral_commits(root: Path = ROOT) -> dict[str, str]:
     For moves, renames and import lines only (``ngik_jax/geometry/``'s move): a
     commit listed there makes no result stale. A line that is not a full hash
     followed by a reason is an error, so a typo cannot silently hide a change.
+    A reason that begins with a platform in brackets (``[cpu] ...``) makes the
+    commit neutral for that platform's results only (a change of what runs on
+    GPUs, shown not to change the CPU's programs). Values: ``(platform or None,
+    reason)``.
     """
     path = root / NEUTRAL
     if not path.exists():
@@ -991,20 +995,37 @@ def neutral_commits(root: Path = ROOT) -> dict[str, str]:
         commit, _, reason = line.partition(" ")
         if not re.fullmatch(r"[0-9a-f]{40}", commit) or not reason.strip():
             raise ValueError(f"{NEUTRAL}:{n}: expected a full commit hash and a reason, got {line!r}")
-        found[commit] = reason.strip()
+        scope = re.match(r"\[(cpu|gpu)\]\s+(\S.*)", reason.strip())
+        found[commit] = (scope.group(1), scope.group(2)) if scope else (None, reason.strip())
     return found
 
 
-def changes_since(commit: str | None, paths: tuple[str, ...], root: Path = ROOT) -> list[str] | None:
+def result_platform(result: dict) -> str | None:
+    """``"cpu"`` or ``"gpu"``: the platform a result file was measured on (its ``platform``, else its device), or None."""
+    plat = result.get("platform")
+    if plat in ("cpu", "gpu"):
+        return plat
+    dev = str(result.get("provenance", {}).get("device", ""))
+    if dev.startswith("cpu"):
+        return "cpu"
+    if dev.startswith("gpu") or "NVIDIA" in dev:
+        return "gpu"
+    return None
+
+
+def changes_since(
+    commit: str | None, paths: tuple[str, ...], root: Path = ROOT, platform: str | None = None
+) -> list[str] | None:
     """The commits after ``commit`` (to HEAD) that touch ``paths``, and ``"(uncommitted changes)"`` where the work
-    tree changes them: ``[]`` when current, ``None`` when undecidable. Commits listed in ``NEUTRAL`` do not count."""
+    tree changes them: ``[]`` when current, ``None`` when undecidable. Commits listed in ``NEUTRAL`` do not count
+    (those listed for one platform only for results of ``platform``)."""
     if not commit or not has_history(root) or _git(root, "cat-file", "-e", f"{commit}^{{commit}}") is None:
         return None
     paths = (*paths, *(old for p in paths for old in MOVED.get(p, ())))  # and their files' paths before a move
     out = _git(root, "rev-list", "--no-merges", f"{commit}..HEAD", "--", *paths)
     if out is None:
         return None
-    neutral = neutral_commits(root)
+    neutral = {c for c, (scope, _) in neutral_commits(root).items() if scope is None or scope == platform}
     dirty = _git(root, "status", "--porcelain", "--untracked-files=no", "--", *paths)
     return [c for c in out.split() if c not in neutral] + (["(uncommitted changes)"] if dirty else [])
 
@@ -1014,7 +1035,7 @@ def stale_lines(t: Table, results: dict[str, dict], root: Path = ROOT) -> tuple[
     stale, decided = [], True
     for name, paths in t.sources.items():
         prov = results[name].get("provenance", {})
-        since = changes_since(prov.get("commit"), paths, root)
+        since = changes_since(prov.get("commit"), paths, root, result_platform(results[name]))
         if since is None:
             decided = False
         elif since:
@@ -1109,8 +1130,9 @@ def run(root: Path = ROOT, write: bool = False) -> list[str]:
 def explain(root: Path = ROOT) -> None:
     for t in TABLES.values():
         for name, paths in t.sources.items():
-            prov = load(name).get("provenance", {})
-            since = changes_since(prov.get("commit"), paths, root)
+            res = load(name)
+            prov = res.get("provenance", {})
+            since = changes_since(prov.get("commit"), paths, root, result_platform(res))
             state = (
                 "undecided (no git history or commit)"
                 if since is None

@@ -101,10 +101,10 @@ def test_a_stale_result_must_be_said(dt, tmp_path, monkeypatch):
     doc.write_text(dt._strip_notes(doc.read_text()))  # no stale lines anywhere
     text = doc.read_text()
     assert "*Stale:" not in text
-    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None: ["0" * 40])
+    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None, platform=None: ["0" * 40])
     problems = dt.run(root)
     assert problems and all("stale" in p for p in problems if "performance.md" in p)
-    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None: [])
+    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None, platform=None: [])
     dt.run(root, write=True)
     assert "*Stale:" not in doc.read_text()  # current results: no note
 
@@ -146,6 +146,12 @@ def test_the_staleness_rule_reads_git(dt, tmp_path):
     neutral = repo / dt.NEUTRAL
     neutral.write_text(f"# moves only\n{sh('rev-parse', 'HEAD')} the measured code, moved\n")
     assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD~1")]  # a declared move: not stale
+    neutral.write_text(f"{sh('rev-parse', 'HEAD')} [cpu] the CPU's programs unchanged\n")  # one platform's only
+    assert dt.changes_since(measured, ("code.py",), repo, "cpu") == [sh("rev-parse", "HEAD~1")]
+    assert dt.changes_since(measured, ("code.py",), repo, "gpu") == [sh("rev-parse", "HEAD"), sh("rev-parse", "HEAD~1")]
+    assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD"), sh("rev-parse", "HEAD~1")]
+    assert dt.result_platform({"provenance": {"device": "cpu: 1 x cpu; host AMD EPYC"}}) == "cpu"
+    assert dt.result_platform({"provenance": {"device": "NVIDIA H100 80GB HBM3"}}) == "gpu"
     neutral.write_text(f"{sh('rev-parse', 'HEAD')[:10]} a short hash\n")
     with pytest.raises(ValueError, match="full commit hash"):
         dt.changes_since(measured, ("code.py",), repo)
