@@ -634,9 +634,8 @@ def _perf_reach_batch(r):
     )
 
 
-@table("perf-first-calls", PERF, {"latency_gpu_first.json": LATENCY, "latency_gpu_first_de8f3eb.json": LATENCY})
-def _perf_first_calls(r):
-    f = r["latency_gpu_first.json"]["first"]
+def _first_calls_rows(f: dict) -> list[str]:
+    """The rows of a first-calls table from a ``latency.py --parts first`` result's ``first``."""
     lines = [head("first call in a fresh process", "no compilation cache", "cache warm", "warm")]
     s, sw = f["solve"]["cold_cache"], f["solve"]["warm_cache"]
     lines.append(
@@ -655,6 +654,7 @@ def _perf_first_calls(r):
             ms(s["warm_s"]),
         )
     )
+    lines.append(row("the same, the whole process", f"{s['process_s']:.1f} s", f"{sw['process_s']:.1f} s", ""))
     p, pw = f["polish"]["cold_cache"], f["polish"]["warm_cache"]
     lines.append(
         row(
@@ -682,6 +682,14 @@ def _perf_first_calls(r):
             ms(q["warm_query_s"]),
         )
     )
+    return lines
+
+
+@table("perf-first-calls", PERF, {"latency_gpu_first.json": LATENCY, "latency_gpu_first_de8f3eb.json": LATENCY})
+def _perf_first_calls(r):
+    f = r["latency_gpu_first.json"]["first"]
+    s = f["solve"]["cold_cache"]
+    lines = _first_calls_rows(f)
     dev = device(r["latency_gpu_first.json"])
     e = r["latency_gpu_first_de8f3eb.json"]["first"]["solve"]["cold_cache"]
     return (
@@ -692,6 +700,17 @@ def _perf_first_calls(r):
         f" {device(r['latency_gpu_first_de8f3eb.json'])} compiled a {thou(e['hlo_ops'])}-line solve program in"
         f" {e['compile_s']:.1f} s (this one {s['compile_s']:.1f} s) and loaded the iCub in {e['load_robot_s']:.1f} s,"
         f" before loading stopped importing MJX (now {s['load_robot_s']:.1f} s)."
+    )
+
+
+@table("perf-first-calls-cpu", PERF, {"latency_cpu_first.json": LATENCY})
+def _perf_first_calls_cpu(r):
+    f = r["latency_cpu_first.json"]["first"]
+    s = f["solve"]["cold_cache"]
+    return (
+        "\n".join(_first_calls_rows(f))
+        + f"\n\nThe 2-core CPU, quiet, `python benchmarks/latency.py --parts first --tag _first` (as above); the"
+        f" solve program: {thou(s['hlo_ops'])} lines of StableHLO (the tree kinematics' scans)."
     )
 
 
