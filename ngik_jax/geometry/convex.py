@@ -167,24 +167,24 @@ MESH_REDUCE = {"cpu": "leading"}
 """How a mesh's support picks the best of its cell's candidates, by JAX platform: ``"leading"``
 gathers them onto a leading axis and reduces elementwise across the lanes (max, then the first
 within rounding of it), ``"trailing"`` (where unlisted) takes an ``argmax`` over a trailing
-candidate axis. The two give the same support (positive distances within 5 cm of the ALOHA's
-meshes equal to 2e-7 m over 256 random postures). On the 2-core CPU the leading form ran the
+candidate axis. Both give the support exactly (``tests/test_contacts.py`` checks each against
+every hull vertex). On the 2-core CPU the leading form ran the
 whole full cost 16 % (ALOHA) to 24 % (Jaco) faster: XLA:CPU runs a trailing argmax lane by lane.
 On one H200 the trailing form ran the ALOHA's full cost at batch 3000 at 1.15e6 postures/s,
 the leading one at 0.97e6 and 0.80e6 in two other calls on the same kind of machine (a
-reduction and then a second pass over the candidates, where the GPU fuses one ``argmax``)."""
+reduction and then a second pass over the candidates, where the GPU fuses one ``argmax``;
+``benchmarks/results/aloha_gpu_ab_405cde3.txt``)."""
 
 
 def _mesh_support_cells(p: dict, u, nb: int):
     """A mesh's support point from its cube-map table (see :func:`support_cells`).
 
     The direction's cell gives the start of its row of candidates in the
-    table; the candidates are gathered onto a leading axis, so that their
-    largest ``u . v`` and the first candidate reaching it are plain reductions
-    over that axis, elementwise across the lanes (an ``argmax`` over a trailing
-    axis, as this was first written, is a variadic reduction XLA's CPU backend
-    runs lane by lane: the whole full cost ran 16 % (ALOHA) to 24 % (Jaco)
-    slower). The winner's point is read back by its index.
+    table; the candidates are gathered and the best picked in the platform's
+    way (:data:`MESH_REDUCE`): onto a leading axis, so that their largest
+    ``u . v`` and the first candidate reaching it are plain reductions over
+    that axis, elementwise across the lanes, or onto a trailing axis reduced by
+    one ``argmax``. The winner's point is read back by its index.
     """
     n_side, width = p["cells"]
     cell = _cube_cell(u, n_side)

@@ -118,8 +118,9 @@ def default_loop(platform: str | None = None) -> str:
     """The loop mode :func:`kinematics` uses when given none: the enclosing :func:`loop_mode`'s,
     else ``NGIK_TREEFK_LOOP`` where set, else :data:`PLATFORM_LOOP`'s for ``platform`` (default:
     JAX's default backend)."""
-    if _PROGRAM_LOOP.get() is not None:
-        return _PROGRAM_LOOP.get()
+    mode = _PROGRAM_LOOP.get()
+    if mode is not None:
+        return mode
     if _LOOP is not None:
         return _LOOP
     return PLATFORM_LOOP.get(jax.default_backend() if platform is None else platform, "unroll")

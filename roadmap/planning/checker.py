@@ -66,7 +66,8 @@ CHECKER_LOOP = "auto"
 """How the checker's program walks the tree's depths, on every platform
 (:func:`ngik_jax.geometry.treefk.loop_mode`): the scans of ``"auto"``. A check
 is a few thousand points, so compiling is most of a first query: on one H200
-(``benchmarks/latency.py --first plan``, fresh process, empty cache) the first
+(``python benchmarks/latency.py --parts first --first polish,map,plan``, fresh
+processes, empty cache; ``benchmarks/results/latency_gpu_first*.json``) the first
 A* query with edge checks took 4.6 s with the scans against 6.7 s with the
 unrolled depths that GPUs use elsewhere, and a warm query 0.006 s against
 0.003 s. (Measured by running the whole library under ``NGIK_TREEFK_LOOP=auto``:
