@@ -353,13 +353,19 @@ def _prism_xml(n=48, tilt=0.02):
 """.replace("<asset>", CONVEX_XML[CONVEX_XML.index("<asset>") : CONVEX_XML.index("</asset>")])
 
 
+@pytest.mark.parametrize("narrow", [None, 2])
 @pytest.mark.parametrize("reduce", ["leading", "trailing"])
-def test_mesh_support_tables_are_exact(reduce, monkeypatch):
+def test_mesh_support_tables_are_exact(reduce, narrow, monkeypatch):
     """The cube-map tables' support equals the largest u . v over all hull vertices, cell borders included
-    (in either way of reducing over a cell's candidates, :data:`ngik_jax.geometry.convex.MESH_REDUCE`)."""
+    (in either way of reducing over a cell's candidates, :data:`ngik_jax.geometry.convex.MESH_REDUCE`, and
+    with every cell's candidates compared or a narrow width first and the wider cells' lanes compacted,
+    :data:`ngik_jax.geometry.convex.MESH_NARROW`, with a buffer that overflows)."""
     from ngik_jax.geometry import contacts, convex
 
-    monkeypatch.setattr(convex, "MESH_REDUCE", {jax.default_backend(): reduce})
+    platform = jax.default_backend()
+    monkeypatch.setattr(convex, "MESH_REDUCE", {platform: reduce})
+    monkeypatch.setattr(convex, "MESH_NARROW", {} if narrow is None else {platform: narrow})
+    monkeypatch.setattr(convex, "MESH_WIDE_CAPACITY", 1 / 64)  # several passes over the wide lanes
     assert contacts.MESH_CUBE_SIDE > 0
     m = mujoco.MjModel.from_xml_string(_prism_xml())
     g1, g2 = np.array([0, 2], np.int32), np.array([1, 3], np.int32)
@@ -368,6 +374,8 @@ def test_mesh_support_tables_are_exact(reduce, monkeypatch):
     n_side, width = p["cells"]
     verts = np.stack(p["verts"], -1).astype(np.float64)[:2]  # (2, V, 3)
     assert width < verts.shape[1]  # fewer candidates than vertices: the table is what is compared
+    if narrow is not None:  # both paths taken: cells within the narrow width and wider ones
+        assert p["count"].min() <= narrow < p["count"].max() <= width
     rng = np.random.default_rng(4)
     # random directions, the hull's face normals (ties), and directions on and beside cell borders
     dirs = [rng.normal(size=(2, 3000, 3))]

@@ -211,17 +211,19 @@ def _shape_params(m: mujoco.MjModel, geoms: np.ndarray, shape: str, hulls: dict,
                     cells[g, n_side] = convex.support_cells(hulls[g], n_side)
             lists = [cells[int(g), n_side] for g in geoms]
             width = max(len(c) for cl in lists for c in cl)
-            first, base, rows = {}, [], []
+            first, base, rows, counts = {}, [], [], []
             for g, v, cl in zip(geoms, verts, lists):
                 if int(g) not in first:  # each mesh geom once in the table
                     first[int(g)] = sum(len(r) for r in rows)
                     rows.append(np.concatenate([v[c + [c[0]] * (width - len(c))] for c in cl]))
+                    counts += [len(c) for c in cl]
                 base.append(first[int(g)])
             tab = np.concatenate(rows)
             out.update(
                 cells=(n_side, width),
                 base=np.asarray(base, np.int32),
                 table=tuple(tab[:, i].astype(np.float32) for i in range(3)),
+                count=np.asarray(counts, np.int32),  # each cell's own candidates (table row k: cell k)
             )
         return out
     return {}
@@ -767,7 +769,7 @@ def _distance_jvp(dist, v, bl, dRr, dcr):
 def _lane_params(p: dict) -> dict:
     """A shape's constants that differ by pair, gathered per lane by the broad phase (the rest stays on the host)."""
     # a mesh with a table reads only the table (shared) and its row ``base``; without one, its vertices
-    skip = {"cells", "table"} | ({"verts"} if "cells" in p else set())
+    skip = {"cells", "table", "count"} | ({"verts"} if "cells" in p else set())
     return {n: v for n, v in p.items() if n not in skip}
 
 

@@ -46,8 +46,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import broadphase
+
 __all__ = [
+    "MESH_NARROW",
     "MESH_REDUCE",
+    "MESH_WIDE_CAPACITY",
     "SHAPES",
     "closest_on_triangle",
     "ellipsoid_ellipsoid",
@@ -176,6 +180,40 @@ reduction and then a second pass over the candidates, where the GPU fuses one ``
 ``benchmarks/results/aloha_gpu_ab_405cde3.txt``)."""
 
 
+MESH_NARROW = {"cpu": 16}
+"""Candidates every lane of a mesh's support compares, by JAX platform (unlisted: all of a cell's).
+
+A mesh's table pads every cell to its widest (on the ALOHA's shoulder 71 candidates, where the
+mean cell holds 11: a near-flat patch's vertices all touch one cell). With a narrow width ``w``,
+every lane compares its cell's first ``w`` candidates; the lanes whose cell holds more are
+gathered into a buffer of :data:`MESH_WIDE_CAPACITY` of the lanes (in as many passes as they
+need, so never dropped) and compare all of theirs. The support is the same point either way (a
+cell's padding repeats its first candidate, which the first-of-ties rule already picks first)."""
+
+MESH_WIDE_CAPACITY = 1 / 8
+"""The buffer of the lanes whose cell is wider than :data:`MESH_NARROW`, as a fraction of the lanes."""
+
+
+def _best_candidate(table, vmax: float, start, u, width: int, mode: str):
+    """The table index of the best of the ``width`` candidates from ``start`` along ``u`` (ties: the first);
+    ``vmax`` is the table's largest coordinate magnitude."""
+    if mode == "trailing":
+        idx = start[:, None] + jnp.arange(width, dtype=jnp.int32).reshape((1, width) + (1,) * (start.ndim - 1))
+        vs = [c.at[idx].get(mode="promise_in_bounds") for c in table]  # (n, C, *batch)
+        dots = vs[0] * u[0][:, None] + vs[1] * u[1][:, None] + vs[2] * u[2][:, None]
+        k = jnp.argmax(dots, axis=1).astype(jnp.int32)[:, None]
+        return jnp.take_along_axis(idx, k, axis=1)[:, 0]
+    ar = jnp.arange(width, dtype=jnp.int32).reshape((width,) + (1,) * start.ndim)
+    vs = [c.at[start[None] + ar].get(mode="promise_in_bounds") for c in table]  # (C, n, *batch)
+    dots = vs[0] * u[0][None] + vs[1] * u[1][None] + vs[2] * u[2][None]
+    top = jnp.max(dots, axis=0)
+    # the first candidate within rounding of the max (XLA may compute ``dots`` twice, in two
+    # fusions that round differently): off the support by at most 3e-7 |u|_1 max|v|
+    tol = (3e-7 * vmax) * (jnp.abs(u[0]) + jnp.abs(u[1]) + jnp.abs(u[2]))
+    first = jnp.min(jnp.where(dots >= (top - tol)[None], ar, width), axis=0)
+    return start + jnp.minimum(first, width - 1)
+
+
 def _mesh_support_cells(p: dict, u, nb: int):
     """A mesh's support point from its cube-map table (see :func:`support_cells`).
 
@@ -184,31 +222,37 @@ def _mesh_support_cells(p: dict, u, nb: int):
     way (:data:`MESH_REDUCE`): onto a leading axis, so that their largest
     ``u . v`` and the first candidate reaching it are plain reductions over
     that axis, elementwise across the lanes, or onto a trailing axis reduced by
-    one ``argmax``. The winner's point is read back by its index.
+    one ``argmax``. Where the platform has a narrow width (:data:`MESH_NARROW`)
+    and the table is wider, every lane compares that many and only the lanes
+    whose cell holds more compare all of theirs (compacted). The winner's point
+    is read back by its index.
     """
     n_side, width = p["cells"]
     cell = _cube_cell(u, n_side)
     base = p["base"].reshape(p["base"].shape + (1,) * nb)
     start = base + cell * width
     table = [jnp.asarray(c) for c in p["table"]]
-    if MESH_REDUCE.get(jax.default_backend(), "trailing") == "trailing":
-        idx = start[:, None] + jnp.arange(width, dtype=jnp.int32).reshape((1, width) + (1,) * nb)
-        vs = [c.at[idx].get(mode="promise_in_bounds") for c in table]  # (n, C, *batch)
-        dots = vs[0] * u[0][:, None] + vs[1] * u[1][:, None] + vs[2] * u[2][:, None]
-        k = jnp.argmax(dots, axis=1).astype(jnp.int32)[:, None]
-        best = jnp.take_along_axis(idx, k, axis=1)[:, 0]
-        return tuple(c.at[best].get(mode="promise_in_bounds") for c in table)
-    ar = jnp.arange(width, dtype=jnp.int32).reshape((width,) + (1,) * start.ndim)
-    vs = [c.at[start[None] + ar].get(mode="promise_in_bounds") for c in table]  # (C, n, *batch)
-    dots = vs[0] * u[0][None] + vs[1] * u[1][None] + vs[2] * u[2][None]
-    top = jnp.max(dots, axis=0)
-    # the first candidate within rounding of the max (XLA may compute ``dots`` twice, in two
-    # fusions that round differently): off the support by at most 3e-7 |u|_1 max|v|
     vmax = float(max(np.abs(np.asarray(c)).max() for c in p["table"]))
-    tol = (3e-7 * vmax) * (jnp.abs(u[0]) + jnp.abs(u[1]) + jnp.abs(u[2]))
-    first = jnp.min(jnp.where(dots >= (top - tol)[None], ar, width), axis=0)
-    best = start + jnp.minimum(first, width - 1)
-    return tuple(c.at[best].get(mode="promise_in_bounds") for c in table)
+    platform = jax.default_backend()
+    mode = MESH_REDUCE.get(platform, "trailing")
+    narrow = MESH_NARROW.get(platform)
+    if narrow is None or narrow >= width or "count" not in p:
+        best = _best_candidate(table, vmax, start, u, width, mode)
+        return tuple(c.at[best].get(mode="promise_in_bounds") for c in table)
+    best = _best_candidate(table, vmax, start, u, narrow, mode)
+    shape = best.shape
+    flat_start = start.reshape(-1)
+    flat_u = [jnp.broadcast_to(x, shape).reshape(-1) for x in u]
+    wide = jnp.asarray(p["count"]).at[flat_start // width].get(mode="promise_in_bounds") > narrow
+    n = int(flat_start.shape[0])
+
+    def more(lanes, best):
+        safe = jnp.minimum(lanes, n - 1)
+        got = _best_candidate(table, vmax, flat_start[safe], [x[safe] for x in flat_u], width, mode)
+        return best.at[lanes].set(got, mode="drop", unique_indices=True)
+
+    best = broadphase.for_lanes(wide, broadphase.capacity(n, MESH_WIDE_CAPACITY), more, best.reshape(-1))
+    return tuple(c.at[best.reshape(shape)].get(mode="promise_in_bounds") for c in table)
 
 
 def _clip_polygon(poly, a, b, c, tol):
