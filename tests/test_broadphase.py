@@ -221,3 +221,26 @@ def test_the_policy_culls_only_its_kinds(few_pairs):
     assert broadphase.policy(True, "cpu") in broadphase.POLICIES and broadphase.policy(False) == "none"
     with pytest.raises(ValueError):
         broadphase.policy("some")
+
+
+@pytest.mark.parametrize("n", [1, 31, 32, 1001, 70000])
+def test_the_packed_order_is_the_cumsum_order(n, monkeypatch):
+    """Compacting by ranks counted in 32-bit words (``PACKED_ORDER``) lists the same lanes as one cumsum,
+    for lane counts on and off a word's boundary, empty, sparse, dense and full masks, and buffers
+    shorter than the true lanes (their first ``length`` only)."""
+    platform = jax.default_backend()
+    rng = np.random.default_rng(n)
+    for density in (0.0, 0.05, 0.5, 0.95, 1.0):
+        mask = jnp.asarray(rng.random(n) < density)
+        want = np.flatnonzero(np.asarray(mask))
+        for length in {n, max(1, n // 3)}:
+            got = {}
+            for packed in (False, True):
+                monkeypatch.setattr(broadphase, "PACKED_ORDER", {platform: packed})
+                order, count = broadphase._order(mask, length)
+                got[packed] = np.asarray(order)
+                assert int(count) == len(want)
+                kept = want[:length]
+                np.testing.assert_array_equal(got[packed][: len(kept)], kept)
+                assert np.all(got[packed][len(kept) :] == n)  # the rest padded with the lane count
+            np.testing.assert_array_equal(got[False], got[True])

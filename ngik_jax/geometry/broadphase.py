@@ -54,6 +54,7 @@ import numpy as np
 __all__ = [
     "CAPACITY",
     "POLICIES",
+    "PACKED_ORDER",
     "PLATFORM_DEFAULT",
     "policy",
     "SPHERE_CAPACITY",
@@ -301,13 +302,39 @@ def bounding_box(shape: str, p: dict, i: int, hull: np.ndarray | None = None):
     return np.asarray(c, np.float64), np.asarray(R, np.float64), np.asarray(h, np.float64) * (1.0 + _SLACK) + _SLACK
 
 
+PACKED_ORDER = {"cpu": True}
+"""Platforms whose compaction counts the true lanes in 32-bit words (unlisted: one ``cumsum``).
+
+Compacting a mask's true lanes needs each lane's rank among them, an exclusive prefix count.
+A ``cumsum`` over every lane (576 000 of them in the ALOHA's sphere stage at batch 3000) is a
+serial pass on the CPU; packing 32 lanes into a word by bits, a ``cumsum`` over the words' bit
+counts and each lane's count of set bits below it give the same ranks with a 32 times shorter
+scan. On the 2-core CPU the ALOHA's full cost ran 1.15 to 1.2 times faster for it (median of
+fresh processes, batch 3000); on the GPU XLA's ``cumsum`` is a parallel scan, kept until
+measured there."""
+
+
+def _packed_ranks(mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Each lane's count of true lanes before it, and the count of all (int32), by 32-lane words."""
+    n = mask.shape[0]
+    bits = jnp.arange(32, dtype=jnp.uint32)
+    words = jnp.sum(jnp.pad(mask, (0, -n % 32)).reshape(-1, 32).astype(jnp.uint32) << bits, axis=1, dtype=jnp.uint32)
+    count = jax.lax.population_count(words).astype(jnp.int32)
+    before = jnp.cumsum(count) - count  # true lanes in the words before
+    below = jax.lax.population_count(words[:, None] & ((jnp.uint32(1) << bits) - jnp.uint32(1)))
+    return (before[:, None] + below.astype(jnp.int32)).reshape(-1)[:n], before[-1] + count[-1]
+
+
 def _order(mask: jax.Array, length: int) -> tuple[jax.Array, jax.Array]:
     """The indices of ``mask``'s true lanes, first, padded with ``n`` (the lane count) to ``length``; their count."""
     n = mask.shape[0]
-    pos = jnp.cumsum(mask.astype(jnp.int32)) - 1
+    if PACKED_ORDER.get(jax.default_backend(), False):
+        pos, total = _packed_ranks(mask)
+    else:
+        pos, total = jnp.cumsum(mask.astype(jnp.int32)) - 1, None  # a true lane's rank
     dest = jnp.where(mask, pos, length)  # false lanes go nowhere
     order = jnp.full((length,), n, jnp.int32).at[dest].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
-    return order, pos[-1] + 1
+    return order, pos[-1] + 1 if total is None else total
 
 
 def compute_where(masks, inputs, consts, per_pair, narrow, outputs, fraction: float | None = None):
