@@ -803,14 +803,14 @@ def _any_real_robots_gpu(r):
     for name, m in d["models"].items():
         c = m["c_mujoco"]["mj_kinematics+mj_collision"]
         for b, v in m["cost"].items():
-            on, off = v["broad phase on"]["rate"], v["broad phase off"]["rate"]
+            on, off = v["broad phase on"]["rate"], v.get("broad phase off", {}).get("rate")
             lines.append(
                 row(
                     name,
                     thou(int(b)),
                     sci(on),
-                    sci(off),
-                    f"{on / off:.2f}",
+                    "not run" if off is None else sci(off),
+                    "" if off is None else f"{on / off:.2f}",
                     f"{on / c['1 thread']:.0f}",
                     f"{on / c['16 processes']:.1f}",
                 )
@@ -1000,8 +1000,12 @@ def neutral_commits(root: Path = ROOT) -> dict[str, str]:
     followed by a reason is an error, so a typo cannot silently hide a change.
     A reason that begins with a platform in brackets (``[cpu] ...``) makes the
     commit neutral for that platform's results only (a change of what runs on
-    GPUs, shown not to change the CPU's programs). Values: ``(platform or None,
-    reason)``.
+    GPUs, shown not to change the CPU's programs); result files named after the
+    platform (``[cpu throughput_cpu.json latency_cpu.json] ...``) narrow it to
+    those results (a change of what runs for some models, shown not to change
+    the programs those results measure). A commit may have several lines (one
+    per scope). Values: a list of ``(platform or None, reason, frozenset of
+    result files or None)``.
     """
     path = root / NEUTRAL
     if not path.exists():
@@ -1014,8 +1018,14 @@ def neutral_commits(root: Path = ROOT) -> dict[str, str]:
         commit, _, reason = line.partition(" ")
         if not re.fullmatch(r"[0-9a-f]{40}", commit) or not reason.strip():
             raise ValueError(f"{NEUTRAL}:{n}: expected a full commit hash and a reason, got {line!r}")
-        scope = re.match(r"\[(cpu|gpu)\]\s+(\S.*)", reason.strip())
-        found[commit] = (scope.group(1), scope.group(2)) if scope else (None, reason.strip())
+        scope = re.match(r"\[(cpu|gpu)((?:\s+[\w.-]+\.json)*)\s*\]\s+(\S.*)", reason.strip())
+        if scope:
+            files = frozenset(scope.group(2).split()) or None
+            found.setdefault(commit, []).append((scope.group(1), scope.group(3), files))
+        elif reason.strip().startswith("["):
+            raise ValueError(f"{NEUTRAL}:{n}: a scope is [cpu] or [gpu], then result files (*.json), got {line!r}")
+        else:
+            found.setdefault(commit, []).append((None, reason.strip(), None))
     return found
 
 
@@ -1033,18 +1043,27 @@ def result_platform(result: dict) -> str | None:
 
 
 def changes_since(
-    commit: str | None, paths: tuple[str, ...], root: Path = ROOT, platform: str | None = None
+    commit: str | None,
+    paths: tuple[str, ...],
+    root: Path = ROOT,
+    platform: str | None = None,
+    result: str | None = None,
 ) -> list[str] | None:
     """The commits after ``commit`` (to HEAD) that touch ``paths``, and ``"(uncommitted changes)"`` where the work
     tree changes them: ``[]`` when current, ``None`` when undecidable. Commits listed in ``NEUTRAL`` do not count
-    (those listed for one platform only for results of ``platform``)."""
+    (those listed for one platform only for results of ``platform``, those naming result files only for
+    ``result``)."""
     if not commit or not has_history(root) or _git(root, "cat-file", "-e", f"{commit}^{{commit}}") is None:
         return None
     paths = (*paths, *(old for p in paths for old in MOVED.get(p, ())))  # and their files' paths before a move
     out = _git(root, "rev-list", "--no-merges", f"{commit}..HEAD", "--", *paths)
     if out is None:
         return None
-    neutral = {c for c, (scope, _) in neutral_commits(root).items() if scope is None or scope == platform}
+    neutral = {
+        c
+        for c, scopes in neutral_commits(root).items()
+        if any((where in (None, platform)) and (files is None or result in files) for where, _, files in scopes)
+    }
     dirty = _git(root, "status", "--porcelain", "--untracked-files=no", "--", *paths)
     return [c for c in out.split() if c not in neutral] + (["(uncommitted changes)"] if dirty else [])
 
@@ -1054,7 +1073,7 @@ def stale_lines(t: Table, results: dict[str, dict], root: Path = ROOT) -> tuple[
     stale, decided = [], True
     for name, paths in t.sources.items():
         prov = results[name].get("provenance", {})
-        since = changes_since(prov.get("commit"), paths, root, result_platform(results[name]))
+        since = changes_since(prov.get("commit"), paths, root, result_platform(results[name]), name)
         if since is None:
             decided = False
         elif since:
@@ -1151,7 +1170,7 @@ def explain(root: Path = ROOT) -> None:
         for name, paths in t.sources.items():
             res = load(name)
             prov = res.get("provenance", {})
-            since = changes_since(prov.get("commit"), paths, root, result_platform(res))
+            since = changes_since(prov.get("commit"), paths, root, result_platform(res), name)
             state = (
                 "undecided (no git history or commit)"
                 if since is None

@@ -101,10 +101,10 @@ def test_a_stale_result_must_be_said(dt, tmp_path, monkeypatch):
     doc.write_text(dt._strip_notes(doc.read_text()))  # no stale lines anywhere
     text = doc.read_text()
     assert "*Stale:" not in text
-    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None, platform=None: ["0" * 40])
+    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None, platform=None, result=None: ["0" * 40])
     problems = dt.run(root)
     assert problems and all("stale" in p for p in problems if "performance.md" in p)
-    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None, platform=None: [])
+    monkeypatch.setattr(dt, "changes_since", lambda commit, paths, root=None, platform=None, result=None: [])
     dt.run(root, write=True)
     assert "*Stale:" not in doc.read_text()  # current results: no note
 
@@ -150,6 +150,18 @@ def test_the_staleness_rule_reads_git(dt, tmp_path):
     assert dt.changes_since(measured, ("code.py",), repo, "cpu") == [sh("rev-parse", "HEAD~1")]
     assert dt.changes_since(measured, ("code.py",), repo, "gpu") == [sh("rev-parse", "HEAD"), sh("rev-parse", "HEAD~1")]
     assert dt.changes_since(measured, ("code.py",), repo) == [sh("rev-parse", "HEAD"), sh("rev-parse", "HEAD~1")]
+    # one platform's results of some files only (another model's programs changed)
+    neutral.write_text(
+        f"{sh('rev-parse', 'HEAD')} [cpu a_cpu.json b_cpu.json] the iCub's programs unchanged\n"
+        f"{sh('rev-parse', 'HEAD')} [gpu] a CPU default only\n"  # a second scope of the same commit
+    )
+    assert dt.changes_since(measured, ("code.py",), repo, "cpu", "b_cpu.json") == [sh("rev-parse", "HEAD~1")]
+    both = [sh("rev-parse", "HEAD"), sh("rev-parse", "HEAD~1")]
+    assert dt.changes_since(measured, ("code.py",), repo, "cpu", "c_cpu.json") == both
+    assert dt.changes_since(measured, ("code.py",), repo, "gpu", "c_gpu.json") == [sh("rev-parse", "HEAD~1")]
+    neutral.write_text(f"{sh('rev-parse', 'HEAD')} [cpu a_cpu] not a result file\n")
+    with pytest.raises(ValueError, match="scope"):
+        dt.changes_since(measured, ("code.py",), repo)
     assert dt.result_platform({"provenance": {"device": "cpu: 1 x cpu; host AMD EPYC"}}) == "cpu"
     assert dt.result_platform({"provenance": {"device": "NVIDIA H100 80GB HBM3"}}) == "gpu"
     neutral.write_text(f"{sh('rev-parse', 'HEAD')[:10]} a short hash\n")
