@@ -825,8 +825,10 @@ def _gjk_culled(g: dict, pos, axes, take, cst, nb: int, contact_range):
     # 1. spheres (the world centres of the kind's geoms' spheres, then a distance per lane)
     cen = [cst(sph["centre"][:, j]) for j in range(3)]
     W = tuple(P[i] + R[i][0] * cen[0] + R[i][1] * cen[1] + R[i][2] * cen[2] for i in range(3))
-    dW = _sub(tuple(take(w, sph["ib"]) for w in W), tuple(take(w, sph["ia"]) for w in W))
-    spheres = _safe_sqrt(_dot(dW, dW)) - cst(sph["rad"])
+    # every gathered value read once (squares of differences, d2 through one maximum): XLA's CPU backend
+    # fuses a gather into its consumer only then, so the spheres take one pass over the lanes, not seven
+    sq = [jnp.square(take(w, sph["ib"]) - take(w, sph["ia"])) for w in W]
+    spheres = jnp.sqrt(jnp.maximum(sq[0] + sq[1] + sq[2], 1e-20)) - cst(sph["rad"])  # finite gradient at 0
     near = (spheres - radii < rng) & cst(g["real"])
     consts = (_lane_params(g["pa"]), _lane_params(g["pb"]))
     rad_of = jnp.asarray(g["rad_a"] + g["rad_b"])
