@@ -244,3 +244,26 @@ def test_the_packed_order_is_the_cumsum_order(n, monkeypatch):
                 np.testing.assert_array_equal(got[packed][: len(kept)], kept)
                 assert np.all(got[packed][len(kept) :] == n)  # the rest padded with the lane count
             np.testing.assert_array_equal(got[False], got[True])
+
+
+def test_a_batch_of_problems_runs_one_broad_phase(jaco, monkeypatch):
+    """``vmap`` over problems of ``vmap`` over postures, as ``Solver.solve_batch`` evaluates: the same distances
+    as one flat batch, and the broad phase compacts every posture of every problem together (its lanes hold
+    pairs x problems x postures), not one problem at a time."""
+    on, _ = jaco
+    lanes = []
+    real = broadphase.for_lanes
+
+    def recording(mask, k, body, carry, count=None):
+        lanes.append(int(mask.shape[0]))
+        return real(mask, k, body, carry, count)
+
+    monkeypatch.setattr(broadphase, "for_lanes", recording)
+    Q = jnp.asarray(on.random_postures(np.random.default_rng(8), 24), jnp.float32)
+    one = lambda q: nj.forward(on, q, contact_range=0.03).contact_dist  # noqa: E731
+    flat = np.asarray(jax.jit(jax.vmap(one))(Q))
+    flat_lanes = max(lanes)
+    lanes.clear()
+    nested = np.asarray(jax.jit(jax.vmap(jax.vmap(one)))(Q.reshape(4, 6, -1))).reshape(flat.shape)
+    np.testing.assert_allclose(nested, flat, rtol=1e-5, atol=1e-6)
+    assert max(lanes) == flat_lanes  # the same lanes: 24 postures at once, not 6 per problem

@@ -820,7 +820,10 @@ def _gjk_culled(g: dict, pos, axes, take, cst, nb: int, contact_range):
     npairs = len(sph["ia"])
     n = npairs * per_pair
     radii = cst(g["rad_a"] + g["rad_b"])
-    rng = jnp.asarray(contact_range, jnp.float32)
+    # one range for every lane: the largest where it varies over the batch (a solver's problems, merged into
+    # one batch by the kinematics' batching rule): a lane within its own range is then computed exactly, and
+    # one beyond it gets a bound of at least the largest range or its exact distance, at least its own
+    rng = jnp.max(jnp.asarray(contact_range, jnp.float32))
 
     # 1. spheres (the world centres of the kind's geoms' spheres, then a distance per lane)
     cen = [cst(sph["centre"][:, j]) for j in range(3)]
@@ -974,7 +977,8 @@ def distances(
       max_dist: distances are clipped above at this value (m).
       nb: number of batch axes (last).
       contact_range: None (every distance exact, up to ``max_dist``) or the
-        distance (m; a scalar, may be traced) beyond which the caller needs no
+        distance (m; a scalar, may be traced, or one per posture, of which the
+        largest is taken) beyond which the caller needs no
         exact value: the broad phase (:mod:`ngik_jax.broadphase`) then runs the
         GJK kinds' narrow phase only on pairs whose bounding capsules come
         closer than it, and reports a lower bound of at least the range for

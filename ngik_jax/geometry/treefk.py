@@ -831,7 +831,10 @@ def kinematics(
     Written for one posture; under ``jax.vmap`` a custom batching rule runs
     the same arithmetic with the batch as the last (fastest) axis of every
     intermediate array, so XLA's loops vectorize over postures (a batch-first
-    layout leaves loops of a few nodes each). Differentiable (forward and
+    layout leaves loops of a few nodes each). Under nested ``vmap``s (a
+    solver's problems around each population) every further axis joins that
+    batch, so ``extra`` (the contact distances and their broad phase) runs
+    once over every posture of every problem. Differentiable (forward and
     reverse mode, through the unbatched arithmetic).
 
     Args:
@@ -877,14 +880,47 @@ def kinematics(
             out.append(jnp.zeros((extra_size,), dtype))
         return tuple(out)
 
-    def rule(axis_size, in_batched, x, mp, mq, *ea):
+    def to_last(axis_size, in_batched, x, mp, mq, ea):
         # batch axis (0 where batched) moved last; unbatched arguments broadcast
         def last(a, batched):
             return jnp.moveaxis(a, 0, -1) if batched else jnp.broadcast_to(a[..., None], a.shape + (axis_size,))
 
         xb, mpb, mqb = (last(a, bt) for a, bt in zip((x, mp, mq), in_batched))
-        eab = tuple(jnp.moveaxis(a, 0, -1) if bt else a for a, bt in zip(ea, in_batched[3:]))
-        out = _assemble(_core(tree, xb, mpb, mqb, 1, loop), 1, extra, eab)
+        return (xb, mpb, mqb, *(jnp.moveaxis(a, 0, -1) if bt else a for a, bt in zip(ea, in_batched[3:])))
+
+    def batched(nb: int):
+        """The poses of a batch-last layout with ``nb`` batch axes (outputs batch-first). Under a further
+        ``vmap`` (a solver's problems around its population) that axis joins the others, so the contact
+        code (its broad phase's buffers and compaction) sees one batch of every posture, not one per problem."""
+
+        def run(x, mp, mq, *ea):
+            return _assemble(_core(tree, x, mp, mq, nb, loop), nb, extra, ea)
+
+        def stand_in(x, mp, mq, *ea):  # as ``shapes_only``, for ``nb`` batch axes
+            lead = tuple(x.shape[1:])
+            out = []
+            for anchor, _, _ in (tree.body, tree.site, tree.geom):
+                out += [jnp.zeros(lead + (len(anchor), 3), dtype), jnp.zeros(lead + (len(anchor), 3, 3), dtype)]
+            if extra is not None:
+                out.append(jnp.zeros(lead + (extra_size,), dtype))
+            return tuple(out)
+
+        def deeper(axis_size, in_batched, x, mp, mq, *ea):
+            out = batched(nb + 1)(*to_last(axis_size, in_batched, x, mp, mq, ea))
+            return tuple(jnp.moveaxis(o, nb, 0) for o in out), (True,) * len(out)
+
+        def call(*args):
+            if not _under_vmap(args):  # no vmap around this one: the arithmetic as it is
+                return run(*args)
+            # custom_vmap traces its function before the rule runs: a stand-in of the right shapes
+            fk = jax.custom_batching.custom_vmap(run if extra is not None and extra_size is None else stand_in)
+            fk.def_vmap(deeper)
+            return fk(*args)
+
+        return call
+
+    def rule(axis_size, in_batched, x, mp, mq, *ea):
+        out = batched(1)(*to_last(axis_size, in_batched, x, mp, mq, ea))
         return out, (True,) * len(out)
 
     @jax.custom_jvp
