@@ -872,13 +872,17 @@ def kinematics(
 
     def shapes_only(x, mp, mq, *ea):
         # Under vmap only the rule runs, but custom_vmap traces its function
-        # first: give it a stand-in of the right shapes instead of the whole graph.
+        # first: give it a stand-in of the right shapes instead of the whole graph
+        # (batch-first outputs for the batch axes of a batch-last ``x``, if any).
+        lead = tuple(x.shape[1:])
         out = []
         for anchor, _, _ in (tree.body, tree.site, tree.geom):
-            out += [jnp.zeros((len(anchor), 3), dtype), jnp.zeros((len(anchor), 3, 3), dtype)]
+            out += [jnp.zeros(lead + (len(anchor), 3), dtype), jnp.zeros(lead + (len(anchor), 3, 3), dtype)]
         if extra is not None:
-            out.append(jnp.zeros((extra_size,), dtype))
+            out.append(jnp.zeros(lead + (extra_size,), dtype))
         return tuple(out)
+
+    can_stub = extra is None or extra_size is not None  # the stand-in needs extra's size
 
     def to_last(axis_size, in_batched, x, mp, mq, ea):
         # batch axis (0 where batched) moved last; unbatched arguments broadcast
@@ -896,15 +900,6 @@ def kinematics(
         def run(x, mp, mq, *ea):
             return _assemble(_core(tree, x, mp, mq, nb, loop), nb, extra, ea)
 
-        def stand_in(x, mp, mq, *ea):  # as ``shapes_only``, for ``nb`` batch axes
-            lead = tuple(x.shape[1:])
-            out = []
-            for anchor, _, _ in (tree.body, tree.site, tree.geom):
-                out += [jnp.zeros(lead + (len(anchor), 3), dtype), jnp.zeros(lead + (len(anchor), 3, 3), dtype)]
-            if extra is not None:
-                out.append(jnp.zeros(lead + (extra_size,), dtype))
-            return tuple(out)
-
         def deeper(axis_size, in_batched, x, mp, mq, *ea):
             out = batched(nb + 1)(*to_last(axis_size, in_batched, x, mp, mq, ea))
             return tuple(jnp.moveaxis(o, nb, 0) for o in out), (True,) * len(out)
@@ -912,8 +907,7 @@ def kinematics(
         def call(*args):
             if not _under_vmap(args):  # no vmap around this one: the arithmetic as it is
                 return run(*args)
-            # custom_vmap traces its function before the rule runs: a stand-in of the right shapes
-            fk = jax.custom_batching.custom_vmap(run if extra is not None and extra_size is None else stand_in)
+            fk = jax.custom_batching.custom_vmap(shapes_only if can_stub else run)
             fk.def_vmap(deeper)
             return fk(*args)
 
@@ -925,7 +919,7 @@ def kinematics(
 
     @jax.custom_jvp
     def f(x, mp, mq, *ea):
-        stub = _under_vmap((x, mp, mq, *ea)) and (extra is None or extra_size is not None)
+        stub = _under_vmap((x, mp, mq, *ea)) and can_stub
         fk = jax.custom_batching.custom_vmap(shapes_only if stub else plain)
         fk.def_vmap(rule)
         return fk(x, mp, mq, *ea)
